@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from drivers.encoder.legacy import LegacyLineDecoder, sketch_line
+from drivers.encoder.legacy import LegacyLineDecoder
 from drivers.encoder.rigenc import RigEncDecoder, encode_frame
 from drivers.ild1700.values import (
     AsciiValueDecoder,
@@ -24,19 +24,23 @@ from drivers.ild1700.values import (
     encode_ascii,
     encode_binary,
 )
+from sim_devices.legacy_sketch import legacy_line, millis
 
 READ_PERIOD_S = 0.02
 REPEATS = 5
 
 
 def legacy_bytes(lines: int) -> bytes:
+    """The sketch's lines at its steady pace, millis() counted as the Arduino core counts it."""
     rng = np.random.default_rng(0)
-    millis = np.cumsum(rng.integers(2, 4, lines))
+    board_s = 1.0 + np.arange(lines) / 370 + np.cumsum(rng.normal(0.0, 20e-6, lines))
     counts = np.cumsum(rng.integers(-9, 10, lines)) % 1024
-    a3 = np.where((millis // 500) % 2 == 0, 0, 1023)
-    return b"".join(
-        sketch_line(int(c), int(a), int(m)) for c, a, m in zip(counts, a3, millis, strict=True)
-    )
+    a3 = np.where((board_s // 0.5) % 2 == 0, 0, 1023)
+    passes = []
+    for t, c, a in zip(board_s, counts, a3, strict=True):
+        m = millis(float(t))
+        passes.append(legacy_line(m, m, m, int(c), int(a)))
+    return b"".join(passes)
 
 
 def rigenc_bytes(frames: int) -> bytes:

@@ -1,7 +1,8 @@
 """The path from a device's UART to the host: bytes leave the UART one byte time apart (10 bits
 per byte at the device's baud), pass a USB serial bridge (optionally holding them back like an
-FTDI latency timer) and arrive in the pty. The line faults act here: dropped bytes, inserted
-garbage, and bytes garbled while the host's port is set to another baud than the device's."""
+FTDI latency timer) and arrive in the pty (queued there while the host reads late). The line
+faults act here: dropped bytes, inserted garbage, and bytes garbled while the host's port is
+set to another baud than the device's."""
 
 from __future__ import annotations
 
@@ -132,7 +133,9 @@ class SerialLink:
         self._uart_free_at = min(self._uart_free_at, at)
 
     def discard(self) -> None:
-        """Drop everything in flight (the cable was pulled)."""
+        """Drop everything in flight, the port's queue included (the cable was pulled, or the
+        board reset as the port opened)."""
+        self.port.discard_queued()
         self.counters.cut += sum(len(item.data) for item in self._uart)
         self._uart.clear()
         self._uart_free_at = -math.inf

@@ -1,10 +1,13 @@
-"""What the two serial twins share: a thread that, every few host milliseconds, applies the
-faults due, reads the host's commands from the pty, lets the device produce what it has
-measured up to now, and pushes the bytes down the link."""
+"""What the two serial twins share: a thread that, every few host milliseconds (and whenever
+the host drains the port while bytes wait for it), applies the faults due, reads the host's
+commands from the pty, lets the device produce what it has measured up to now, and pushes the
+bytes down the link. An overflow of the port's queue (the host stopped reading for seconds)
+is logged and kept in `overflows`: bytes are never lost without a trace."""
 
 from __future__ import annotations
 
 import contextlib
+import logging
 import select
 import threading
 import time
@@ -18,6 +21,8 @@ from sim_devices.faults import FaultSchedule
 from sim_devices.plant import Plant
 from sim_devices.pty_port import PtyPort
 from sim_devices.serial_link import SerialLink
+
+log = logging.getLogger(__name__)
 
 
 class SerialTwin(ABC):
@@ -42,7 +47,12 @@ class SerialTwin(ABC):
         self._step_s = step_s
         self._processed = -1.0  # plant time handled up to
         self._opens_seen = 0
+        self._overflows_seen = 0
+        self._overflowing = False
         self.cable_events: list[tuple[float, bool]] = []  # (plant time, plugged) per change
+        # Plant times at which the port's queue began to overflow (bytes discarded: the port's
+        # `bytes_overflowed`).
+        self.overflows: list[float] = []
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.error: BaseException | None = None  # what stopped the thread, if anything
@@ -75,8 +85,10 @@ class SerialTwin(ABC):
                 if fd is None:
                     time.sleep(self._step_s)
                 else:
+                    # Also woken when the host drains the port while bytes wait for it.
+                    waiting = [fd] if self.port.queued_bytes else []
                     with contextlib.suppress(OSError, ValueError):  # fd closed under us
-                        select.select([fd], [], [], self._step_s)
+                        select.select([fd], waiting, [], self._step_s)
         except BaseException as error:  # kept for TwinRig to report; the thread must not vanish
             self.error = error
             raise
@@ -110,6 +122,7 @@ class SerialTwin(ABC):
             self.port.plug()
             self.cable_events.append((at, True))
             self.on_replug(at)
+        self.port.flush()
         received = self.port.read()
         if self.port.opens != self._opens_seen:
             self._opens_seen = self.port.opens
@@ -117,9 +130,25 @@ class SerialTwin(ABC):
         if received:
             self.on_input(received, now)
         self.produce(now)
-        # Line faults in force at any time since the last step act on what it sends now.
-        self.link.pump(now, self.faults.overlapping(self.device, self._processed, now))
+        # What has left the UART by the time the bytes are handed over (producing took some
+        # host time: the host must not get them a step's work late). Line faults in force at
+        # any time since the last step act on what it sends now.
+        pump_at = max(now, self.clock.now())
+        self.link.pump(pump_at, self.faults.overlapping(self.device, self._processed, pump_at))
         self._processed = now
+        overflowing = self.port.overflows != self._overflows_seen
+        if overflowing and not self._overflowing:  # an episode starts: say it once
+            self.overflows.append(now)
+            log.warning(
+                "%s twin: the host has not read %s for a while: its queue of %d bytes is full "
+                "and bytes are being discarded (%d so far)",
+                self.device,
+                self.port_path,
+                self.port.queue_limit_bytes,
+                self.port.bytes_overflowed,
+            )
+        self._overflowing = overflowing
+        self._overflows_seen = self.port.overflows
 
     @abstractmethod
     def produce(self, until: float) -> None:

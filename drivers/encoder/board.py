@@ -31,6 +31,7 @@ def make_decoder(protocol: EncoderProtocolName, config: EncoderConfig) -> Decode
             glitch_ms=legacy.glitch_ms,
             switching_threshold=legacy.switching_threshold,
             uptime_hint_ms=legacy.uptime_hint_ms,
+            line_period_us=legacy.line_period_us,
         )
     rigenc = config.rigenc
     return RigEncDecoder(

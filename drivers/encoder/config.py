@@ -7,6 +7,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
+from drivers.encoder.legacy import SKETCH_LINE_PERIOD_US
 from rig.config.loading import StrictModel, load_toml_config
 
 EncoderProtocolName = Literal["legacy-a7", "rigenc-v1"]
@@ -41,6 +42,14 @@ class LegacyStreamConfig(StrictModel):
         ge=0,
         description="the board's uptime is at least this at the first line; 0 for a board that"
         " was reset when the port opened (an Uno is) [ms]",
+    )
+    line_period_us: int = Field(
+        SKETCH_LINE_PERIOD_US,
+        ge=100,
+        le=1_000_000,
+        description="loop period of the sketch the decoder starts from, until it has learned"
+        " the board's own from the stream; it counts lines lost in a gap in periods (thesis:"
+        " about 370 lines/s; the sketch as printed ran at 3124 µs on simavr) [µs]",
     )
 
 

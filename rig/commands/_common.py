@@ -18,6 +18,6 @@ def user_errors() -> Iterator[None]:
     """Show expected user mistakes (bad config, missing file) as one red line, exit code 2."""
     try:
         yield
-    except (ConfigError, FileNotFoundError, ValueError) as error:
+    except (ConfigError, FileNotFoundError, FileExistsError, ValueError) as error:
         console.print(f"[bold red]error:[/] {error}")
         raise typer.Exit(code=2) from error

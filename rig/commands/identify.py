@@ -27,6 +27,16 @@ def _values(pairs: list[str]) -> dict[str, float]:
     return out
 
 
+def session_names(paths: list[Path]) -> list[str]:
+    """Short names that tell the sessions apart: the file stems, with as many parent
+    folders as needed when stems repeat (`5V/session`, `7V/session`)."""
+    for depth in range(1, max(len(p.parts) for p in paths) + 1):
+        names = ["/".join(p.with_suffix("").parts[-depth:]) for p in paths]
+        if len(set(names)) == len(names):
+            return names
+    raise ValueError("the same session is given twice")
+
+
 def identify(
     sessions: Annotated[list[Path], typer.Argument(help="recorded sessions (.mcap)")],
     experiment: Annotated[str, typer.Option(help=EXPERIMENT_HELP)],
@@ -63,10 +73,10 @@ def identify(
         config = load_rig_config(rig) if rig is not None else None
         chosen = load_toml_config(settings, IdentifySettings) if settings else IdentifySettings()
         loaded = []
-        for path in sessions:
+        for path, name in zip(sessions, session_names(sessions), strict=True):
             if not path.exists():
                 raise FileNotFoundError(f"{path}: no such session")
-            loaded.append((path.stem, read_session(path)))
+            loaded.append((name, read_session(path)))
         with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
                       console=console, transient=True) as progress:
             task = progress.add_task("preparing", total=None)

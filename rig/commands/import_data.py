@@ -44,10 +44,17 @@ def legacy(
         help="+1 if the reading grows as the support goes up, -1 if it shrinks")] = 1,
     max_offset: Annotated[float, typer.Option(
         help="largest start-time difference between the two captures searched [s]")] = 30.0,
+    arduino_clock_ppm: Annotated[float | None, typer.Option(
+        help="how fast the board's clock runs [ppm], for an Arduino capture alone; an import "
+        "with the laser capture measures it (arduino_clock_ppm) [default: taken as exact]")]
+        = None,
 ) -> None:
     """Import the thesis's captures (either alone, or both; both are aligned on one clock
     and the offset is reported with its uncertainty)."""
     with user_errors():
+        for path in (arduino, laser, waveform):
+            if path is not None and not path.is_file():
+                raise FileNotFoundError(f"{path}: no such file")
         from drivers.ild1700 import ILD1700Config, load_ild1700_config
         from rig.config.rig import load_rig_config
         from rig.identify.imports import LaserSettings, import_legacy
@@ -74,14 +81,24 @@ def legacy(
         from rig.model import RigModel
 
         points = read_point_file(waveform, point_rate) if waveform is not None else None
-        data, report, _ = import_legacy(arduino, laser, settings, points, max_offset,
-                                        model=RigModel.from_config(config))
+        data, report, alignment = import_legacy(
+            arduino, laser, settings, points, max_offset, model=RigModel.from_config(config),
+            arduino_clock_ppm=arduino_clock_ppm)
         sources = {k: str(v) for k, v in (("arduino", arduino), ("laser", laser),
                                           ("waveform", waveform)) if v is not None}
         write_session(out, data, {"rig": config.name, **{f"file_{k}": v for k, v in
                                                         sources.items()}})
-        console.print(json.dumps(report.notes, indent=2, default=str))
-        console.print(f"wrote {out}")
+        if alignment is not None:
+            console.print(
+                f"offset between the captures: {1e3 * alignment.offset_s:.3f} ± "
+                f"{1e3 * alignment.offset_stderr_s:.3f} ms at Arduino time "
+                f"{alignment.reference_time_s:.2f} s; the Arduino's clock runs "
+                f"{alignment.arduino_clock_ppm:+.0f} ± {alignment.rate_stderr_ppm:.0f} ppm",
+                markup=False, highlight=False)
+        for key, value in report.notes.items():
+            shown = value if isinstance(value, str) else json.dumps(value, ensure_ascii=False)
+            console.print(f"{key}: {shown}", markup=False, highlight=False)
+        console.print(f"wrote {out}", markup=False, highlight=False)
 
 
 @import_app.command("csv")

@@ -27,11 +27,23 @@ def simulate_command(
     ] = None,
     sample_rate: Annotated[float, typer.Option(min=1.0, help="output samples per second")] = 1000,
     out: Annotated[Path, typer.Option(help="output folder")] = Path("simulation"),
+    effect: Annotated[list[str] | None, typer.Option(
+        help="add an effect of the identification library to the simulated rig, "
+        "NAME[:param=value,...] (repeatable), e.g. magnetic_saturation:saturation=0.0045; "
+        "names: `rig/identify/README.md`. For making data with an effect the fit is not "
+        "told about")] = None,
+    measured: Annotated[str | None, typer.Option(
+        help="write session.mcap as the instruments would have recorded it, not exact: "
+        "`legacy` (thesis sketch: 370 lines/s, 10-bit, 0.1 ms timing scatter) or `rigenc` "
+        "(rigenc-v1 firmware: 1 kHz, 10-bit, µs stamps); laser noise 1.5 µm at 2.5 kHz")]
+        = None,
+    seed: Annotated[int, typer.Option(help="seed of the measurement noise (--measured)")] = 0,
 ) -> None:
     """Simulate the rig and write, into OUT: simulation.npz (arrays t, y [m], ydot [m/s],
     theta [rad], thetadot [rad/s], current [A], relay [0/1], edge_times [s], edge_levels,
     impact_times [s]), session.mcap (the same as a rig recording, for `rig analyze`),
-    simulation.png (angle, displacement, current, switching) and summary.json."""
+    simulation.png (angle, displacement, current, switching) and summary.json, replacing
+    those of an earlier run in OUT."""
     with user_errors():
         import numpy as np
 
@@ -46,19 +58,37 @@ def simulate_command(
         model = RigModel.from_config(rig_config)
         if voltage is not None:
             model = model.with_voltage(voltage)
+        if measured not in (None, *INSTRUMENTS):
+            raise ValueError(f"--measured must be one of {', '.join(INSTRUMENTS)}")
+        for spec in effect or []:
+            from rig.identify.effects import parse_effect_spec
+
+            chosen, values = parse_effect_spec(spec)
+            model = chosen.apply(model, values)
         switching = parse_waveform_spec(waveform).build()
         with console.status(f"simulating {duration:g} s of {model.name}…"):
             result = simulate(model, switching, duration, sample_rate=sample_rate, flick=flick)
         out.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(out / "simulation.npz", **result.as_arrays())
+        (out / "session.mcap").unlink(missing_ok=True)  # OUT holds one simulation: replace it
+        if measured is None:
+            session = from_simulation(result)
+        else:
+            from rig.identify import record
+
+            session = record(model, switching, duration, INSTRUMENTS[measured](),
+                             flick=flick, seed=seed)
         write_session(
             out / "session.mcap",
-            from_simulation(result),
+            session,
             {
                 "rig_config": config.read_text(),
                 "waveform": waveform,
+                "waveform_point_rate_hz": repr(switching.point_rate),
                 "flick_rad_s": str(flick),
-                "supply_voltage_v": str(model.values["supply.voltage"]),
+                "supply_voltage_v": repr(model.values["supply.voltage"]),
+                "effects_simulated": ", ".join(effect or []) or "none",
+                "measured_as": measured or "exact",
             },
         )
         plot_time_histories(
@@ -82,6 +112,21 @@ def simulate_command(
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
         console.print_json(json.dumps(summary))
         console.print(f"wrote {out}/simulation.npz, session.mcap, simulation.png, summary.json")
+
+
+def _legacy_instruments():
+    from rig.identify import Instruments
+
+    return Instruments()
+
+
+def _rigenc_instruments():
+    from rig.identify import Instruments
+
+    return Instruments(encoder_rate_hz=1000.0, timing_jitter_s=1e-5)
+
+
+INSTRUMENTS = {"legacy": _legacy_instruments, "rigenc": _rigenc_instruments}
 
 
 def register(app: typer.Typer) -> None:

@@ -95,10 +95,9 @@ def upload(
             f"{check.point_rate_range_hz[0]:g}..{check.point_rate_range_hz[1]:g}"
         )
         if preview is not None:
-            # The same drawing as `rig waveform --preview` (one plot, one place).
-            from rig.commands.waveform import _draw_preview
+            from rig.waveforms.plots import draw_preview  # as `rig waveform --preview`
 
-            _draw_preview(built, preview, None)
+            draw_preview(built, preview)
             console.print(f"wrote preview to {preview}")
         if check_only:
             return

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-import textwrap
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -18,9 +16,6 @@ if TYPE_CHECKING:
 # Kept in step with rig.waveforms.DEFAULT_MEMORY_POINTS (a test checks); a literal here so the
 # help does not import the package.
 _DEFAULT_MEMORY = 2048
-# The preview shows whole periods covering at least this long, so short square waves show
-# more than one cycle.
-_PREVIEW_MIN_SECONDS = 2.0
 
 # Rich renders the help: a newline breaks the line, so each paragraph or list item is one
 # string here, and escape() keeps the [optional] brackets from being read as markup.
@@ -85,9 +80,9 @@ def waveform(
             write_point_file(write_points, built)
             typer.echo(f"wrote {built.n_points} points to {write_points}", err=True)
         if preview is not None:
-            if preview_seconds is not None and not preview_seconds > 0:
-                raise ValueError(f"--preview-seconds must be > 0, got {preview_seconds}")
-            _draw_preview(built, preview, preview_seconds)
+            from rig.waveforms.plots import draw_preview
+
+            draw_preview(built, preview, preview_seconds)
             typer.echo(f"wrote preview to {preview}", err=True)
 
 
@@ -104,23 +99,3 @@ def _print_summary(built: SwitchingWaveform, memory: int) -> None:
     width = max(len(name) for name, _ in rows)
     for name, value in rows:
         typer.echo(f"{name:<{width}}  {value}")
-
-
-def _draw_preview(built: SwitchingWaveform, path: Path, seconds: float | None) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    span = seconds or built.period * max(1, math.ceil(_PREVIEW_MIN_SECONDS / built.period))
-    times, levels = built.edges(span)
-    figure, axes = plt.subplots(figsize=(10, 3.2), layout="constrained")
-    axes.step(np.append(times, span), np.append(levels, levels[-1]), where="post", lw=1)
-    axes.set_xlim(0, span)
-    axes.set_ylim(-0.1, 1.1)
-    axes.set_yticks([0, 1], ["off", "on"])
-    axes.set_xlabel("time [s]")
-    axes.set_title(textwrap.fill(built.label, 140), fontsize=8)
-    figure.savefig(path, dpi=120)
-    plt.close(figure)

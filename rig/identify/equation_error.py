@@ -116,6 +116,7 @@ class SupportEquation:
     def residual(self, model: RigModel, offset: float) -> np.ndarray:
         """The equation error with the laser's zero at `offset` [m]."""
         edge_t, edge_l = self.study.evaluator.conduction(model)[self.run_index]
+        model = self.study.evaluator.model_for(model, self.run_index)
         moved = self.states.copy()
         moved[:, 0] -= offset
         y = moved[:, 0]
@@ -146,19 +147,15 @@ def initial_parameters(study: Study, point: Point, params: ParameterVector,
                        phases: int = 12, refined: int = 2) -> Point:
     """The point with its dynamics parameters and laser zeros set by equation error (every
     other value kept). Runs without both signals are skipped; nothing changes if none has.
-    The mains phase: the cost on a grid of `phases`, then least squares from the `refined`
-    best."""
+    The mains phase: the cost on a grid of `phases` (1: from where it is), then least squares
+    from the `refined` best."""
     usable = [k for k, run in enumerate(study.runs)
               if {"angle", "displacement"} <= set(run.signals)]
-    dynamic = [f for f in params.free if f.kind == "dynamics"]
+    dynamic = [f for f in params.free if f.kind in ("dynamics", "relay")]
     if not usable or not dynamic:
         return point
     equations = [SupportEquation(study, k, point.offsets) for k in usable]
     sub = ParameterVector(dynamic, {})
-    # The set-up's own terms only (every candidate is at its null anyway): fewer calls.
-    lean = study.setup.model.with_values({k: point.model.values[k]
-                                          for k in study.setup.model.values})
-    lean_point = Point(lean, point.offsets, point.states)
     zeros = point.offsets[usable, 1]
     span = max(float(np.ptp(e.y)) for e in equations)
     lower = np.concatenate([[f.lower for f in dynamic], zeros - span])
@@ -167,14 +164,14 @@ def initial_parameters(study: Study, point: Point, params: ParameterVector,
 
     def residual(u: np.ndarray) -> np.ndarray:
         x = u * scale
-        model = sub.apply(lean_point, x[: len(dynamic)]).model
+        model = sub.apply(point, x[: len(dynamic)]).model
         return np.concatenate([e.residual(model, z) for e, z in
                                zip(equations, x[len(dynamic):], strict=True)])
 
     start = np.concatenate([sub.values(point), zeros])
     names = [f.name for f in dynamic]
     starts = [start]
-    if "supply.phase" in names:
+    if "supply.phase" in names and phases > 1:
         index = names.index("supply.phase")
         grid = []
         for phase in np.linspace(-math.pi, math.pi, phases, endpoint=False):
@@ -192,6 +189,7 @@ def initial_parameters(study: Study, point: Point, params: ParameterVector,
     if "supply.phase" in names:
         index = names.index("supply.phase")
         best[index] = (best[index] + math.pi) % (2 * math.pi) - math.pi
+
     moved = ParameterVector(dynamic, params.ties).apply(point, best[: len(dynamic)])
     offsets = moved.offsets.copy()
     offsets[usable, 1] = best[len(dynamic):]

@@ -5,21 +5,42 @@ A `Point` is everything the predictions depend on: the model (its values, its re
 terms), the sensor offsets of each session and the initial state of every window. Predictions
 of a signal are the model's sensor terms applied to the simulated state, plus the session's
 offset (the encoder's magnet zero, the laser's zero). Residuals are (prediction − measurement)
-divided by the signal's weight σ, window by window, signals in a fixed order."""
+divided by the signal's weight σ, window by window, signals in a fixed order.
+
+Windows are independent simulations (multiple shooting), so they run on a thread per core:
+the integrator releases the GIL."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import os
+import threading
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
+from typing import TypeVar
 
 import numpy as np
 
 from rig.identify.measured import Run
 from rig.identify.windows import Window
-from rig.model import RigModel, Simulation, Tolerances
+from rig.model import RigModel, Tolerances
+from rig.model import integrator as kernel
 
 STATE_OF_SIGNAL = {"angle": 2, "displacement": 0}
 OFFSET_COLUMN = {"angle": 0, "displacement": 1}
+IMPACT_BUFFER = 4096  # impact times the integrator may record per window (not used here)
+_WORKERS = ThreadPoolExecutor(max_workers=os.cpu_count() or 1,
+                              thread_name_prefix="rig-identify-window")
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+def map_windows(function: Callable[[T], R], items: Sequence[T]) -> list[R]:
+    """`function` over independent windows, one thread per core. Not nested: a function
+    mapped here must only simulate single windows (which run inline)."""
+    if len(items) <= 1:
+        return [function(item) for item in items]
+    return list(_WORKERS.map(function, items))
 
 
 @dataclass
@@ -43,6 +64,21 @@ class Evaluator:
         self.tolerances = tolerances
         self.sigma = dict(sigma)
         self.simulations = 0  # window-passes run, for the report's cost figures
+        self._last_model: RigModel | None = None
+        self._per_run: dict[int, RigModel] = {}
+        self._lock = threading.Lock()
+
+    def model_for(self, model: RigModel, run: int) -> RigModel:
+        """The model with the run's own settings (e.g. its supply voltage) applied."""
+        values = self.runs[run].values
+        if not values:
+            return model
+        with self._lock:  # windows of several fits may ask at once
+            if model is not self._last_model:
+                self._last_model, self._per_run = model, {}
+            if run not in self._per_run:
+                self._per_run[run] = model.with_values(values)
+            return self._per_run[run]
 
     # ------------------------------------------------------------------ simulation
     def conduction(self, model: RigModel) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -58,22 +94,28 @@ class Evaluator:
     def simulate_window(self, model: RigModel, window: Window, initial: np.ndarray,
                         edges: tuple[np.ndarray, np.ndarray], times: np.ndarray | None = None,
                         t_end: float | None = None) -> np.ndarray:
-        """States at `times` (default: the window's samples) from `initial` at window.t0."""
-        times = window.times if times is None else times
+        """States at `times` (default: the window's samples) from `initial` at window.t0.
+        The whole window runs in the integrator's edge loop (one call, no Python per relay
+        edge: windows are short and many)."""
+        times = np.ascontiguousarray(window.times if times is None else times, dtype=float)
         t_end = window.t1 if t_end is None else t_end
         edge_times, edge_levels = edges
         first = max(int(np.searchsorted(edge_times, window.t0, side="right")) - 1, 0)
         inside = np.flatnonzero((edge_times > window.t0) & (edge_times < t_end))
-        ends = np.append(edge_times[inside], t_end)
-        levels = np.concatenate(([edge_levels[first]], edge_levels[inside]))
-        sim = Simulation(model, initial, t0=window.t0, tolerances=self.tolerances)
-        out = np.empty((len(times), 5))
-        for k, (end, level) in enumerate(zip(ends, levels, strict=True)):
-            sim.set_relay(bool(level))
-            lo = np.searchsorted(times, sim.time, side="left" if k == 0 else "right")
-            hi = np.searchsorted(times, end, side="right")
-            out[lo:hi] = sim.advance(float(end), times[lo:hi])
-        self.simulations += 1
+        starts = np.concatenate(([window.t0], edge_times[inside]))
+        levels = np.concatenate(([edge_levels[first]], edge_levels[inside])).astype(np.int64)
+        state = np.array(initial, dtype=float)
+        state[4] = 0.0  # windows start with the current at 0 (at a closing, or relay open)
+        terms, core, p = model.compiled_terms, model.core_vector, model.term_vector
+        modes = np.zeros(3, dtype=np.int64)
+        kernel.initial_modes(terms, core, p, window.t0, state, float(levels[0]), modes)
+        out = np.full((len(times), 5), np.nan)
+        kernel.integrate_edges(terms, core, p, state, modes, starts, levels, float(t_end),
+                               times, out, 1e-4, self.tolerances.rtol, self.tolerances.atol,
+                               self.tolerances.max_step, np.zeros(5, dtype=np.int64),
+                               np.zeros(IMPACT_BUFFER))
+        with self._lock:
+            self.simulations += 1
         return out
 
     def simulate(self, model: RigModel, states: np.ndarray,
@@ -81,15 +123,21 @@ class Evaluator:
         """Raw states of windows `which` (indices into self.windows); None if the model
         cannot be simulated there (it blew up or the integrator gave up)."""
         edges = self.conduction(model)
-        out = []
+        models = {run: self.model_for(model, run) for run in {self.windows[w].run
+                                                              for w in which}}
+        for per_run in models.values():
+            per_run.compiled_terms  # noqa: B018 -- compiled here, not in the worker threads
+
+        def one(w: int) -> np.ndarray:
+            window = self.windows[w]
+            return self.simulate_window(models[window.run], window, states[w],
+                                        edges[window.run])
+
         try:
-            for w in which:
-                window = self.windows[w]
-                raw = self.simulate_window(model, window, states[w], edges[window.run])
-                if not np.all(np.isfinite(raw[:, :4])):
-                    return None
-                out.append(raw)
+            out = map_windows(one, which)
         except (ValueError, ZeroDivisionError, FloatingPointError, OverflowError):
+            return None
+        if not all(np.all(np.isfinite(raw[:, :4])) for raw in out):
             return None
         return out
 

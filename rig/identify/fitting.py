@@ -16,8 +16,15 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from rig.identify.evaluation import OFFSET_COLUMN, Evaluator, Point
-from rig.identify.solver import Blocks, Bounds, Covariance, covariance, levenberg_marquardt
+from rig.identify.evaluation import OFFSET_COLUMN, Evaluator, Point, map_windows
+from rig.identify.solver import (
+    Blocks,
+    Bounds,
+    Covariance,
+    covariance,
+    levenberg_marquardt,
+    profiled_columns,
+)
 from rig.model import RigModel
 from rig.model.terms import RelayTerm, SensorTerm
 
@@ -86,6 +93,8 @@ class ParameterVector:
                          else point.model.values[f.name] for f in self.free], dtype=float)
 
     def apply(self, point: Point, x: np.ndarray) -> Point:
+        # Periodic parameters (a phase) wrap into their interval: a step across ±π is fine.
+        x = np.where([f.periodic for f in self.free], self.bounds().apply(x), x)
         updates = {f.name: float(v) for f, v in zip(self.free, x, strict=True)
                    if f.kind != "offset"}
         model = point.model
@@ -125,6 +134,8 @@ class FitResult:
     converged: bool
     message: str
     lags: list[int] = field(default_factory=list)
+    # What the switching edges' own timing uncertainty adds (`edge_timing_covariance`).
+    timing: np.ndarray | None = None
 
     @property
     def cost(self) -> float:
@@ -136,7 +147,8 @@ class FitResult:
         estimate can come out below the white one by chance, never more honest for it."""
         sandwich = np.diag(self.covariance.matrix)
         white = np.diag(self.covariance.naive)
-        return np.sqrt(np.maximum(np.maximum(sandwich, white), 0.0))
+        timing = np.diag(self.timing) if self.timing is not None else 0.0
+        return np.sqrt(np.maximum(np.maximum(sandwich, white), 0.0) + timing)
 
     @property
     def residual_count(self) -> int:
@@ -145,10 +157,13 @@ class FitResult:
     def table(self) -> dict[str, dict[str, float | str]]:
         naive = np.sqrt(np.maximum(np.diag(self.covariance.naive), 0.0))
         sandwich = np.sqrt(np.maximum(np.diag(self.covariance.matrix), 0.0))
+        timing = (np.sqrt(np.maximum(np.diag(self.timing), 0.0)) if self.timing is not None
+                  else np.zeros(len(self.x)))
         return {f.name: {"value": float(v), "stderr": float(s), "stderr_white": float(n),
-                         "stderr_sandwich": float(h), "unit": f.unit}
-                for f, v, s, n, h in zip(self.params.free, self.x, self.stderr, naive,
-                                         sandwich, strict=True)}
+                         "stderr_sandwich": float(h), "stderr_edge_timing": float(e),
+                         "unit": f.unit}
+                for f, v, s, n, h, e in zip(self.params.free, self.x, self.stderr, naive,
+                                            sandwich, timing, strict=True)}
 
 
 def integrated_lags(pieces: Sequence[np.ndarray], max_lag: int = 400) -> int:
@@ -270,8 +285,9 @@ class Problem:
         dof = sum(len(r) for r in blocks.r) - len(params.free) - len(which) * len(
             self.state_indices)
         cov = covariance(blocks, lags, dof)
+        timing = edge_timing_covariance(self.evaluator, final, which, blocks)
         return FitResult(final, params, result.x, cov, which, list(blocks.r), blocks,
-                         result.iterations, result.converged, result.message, lags)
+                         result.iterations, result.converged, result.message, lags, timing)
 
     def fit_states(self, point: Point, which: Sequence[int],
                    max_iterations: int = 30) -> tuple[Point, list[np.ndarray]]:
@@ -280,10 +296,61 @@ class Problem:
         start a fit from states that already match). Each window is its own small problem,
         so one window far off does not slow the others."""
         empty = ParameterVector([], {})
+
+        def one(w: int) -> FitResult:
+            return self.fit(point, empty, [w], max_iterations)
+
+        which = list(which)
+        results = map_windows(one, which)
         states = point.states.copy()
-        residuals = []
-        for w in which:
-            result = self.fit(point.with_states(states), empty, [w], max_iterations)
+        for w, result in zip(which, results, strict=True):
             states[w] = result.point.states[w]
-            residuals.append(result.residuals[0])
-        return point.with_states(states), residuals
+        return point.with_states(states), [result.residuals[0] for result in results]
+
+
+EDGE_SHIFT_S = 2e-5  # [s] finite-difference shift of the edges: far above the integrator's
+# timing error, far below a mains period
+
+
+def edge_timing_covariance(evaluator: Evaluator, point: Point, which: Sequence[int],
+                           blocks: Blocks) -> np.ndarray | None:
+    """Covariance the switching edges' timing adds to the fitted global parameters.
+
+    Edges snapped to the generator's lattice are known only as well as the lattice's origin
+    t0 and spacing Δ (`measured.EdgeTiming`), and an error there moves every closing of a
+    session together: it does not average out, and a fit that takes the edges as exact
+    under-reports the uncertainty of whatever the closings' timing touches (a relay delay,
+    the mains phase, the pull). To first order the fitted x moves by S = −H⁻¹ Ãᵀ C under an
+    edge change, with C the residual's sensitivity to t0 and Δ (finite differences of the
+    windows) and Ã, H the profiled Jacobian and information of the fit, so the extra
+    covariance is Σ_runs S Cov(t0, Δ) Sᵀ."""
+    tilde = profiled_columns(blocks)
+    if not tilde or tilde[0].shape[1] == 0:
+        return None
+    timed = [k for k, run in enumerate(evaluator.runs) if run.edge_timing is not None
+             and any(evaluator.windows[w].run == k for w in which)]
+    if not timed:
+        return None
+    information = sum(t.T @ t for t in tilde)
+    inverse = np.linalg.pinv(information)
+    total = np.zeros_like(information)
+    for k in timed:
+        run = evaluator.runs[k]
+        timing = run.edge_timing
+        assert timing is not None
+        steps = max(float(timing.steps[-1]), 1.0)
+        sensitivity = np.zeros((information.shape[0], 2))
+        for column, (origin, spacing, h) in enumerate(((EDGE_SHIFT_S, 0.0, EDGE_SHIFT_S),
+                                                       (0.0, EDGE_SHIFT_S / steps,
+                                                        EDGE_SHIFT_S / steps))):
+            runs = list(evaluator.runs)
+            runs[k] = replace(run, edge_times=timing.shifted(run.edge_times, origin, spacing))
+            moved = Evaluator(runs, evaluator.windows, evaluator.signals,
+                              evaluator.tolerances, evaluator.sigma).residuals(point, which)
+            if moved is None:
+                return None
+            for t, r0, r1 in zip(tilde, blocks.r, moved, strict=True):
+                sensitivity[:, column] -= t.T @ ((r1 - r0) / h)
+        sensitivity = inverse @ sensitivity
+        total += sensitivity @ timing.covariance @ sensitivity.T
+    return total

@@ -2,16 +2,18 @@
 supported effect, refit, and keep it only if it predicts held-out data better.
 
 Each round:
-1. residual analysis of the current fit (whiteness is reported; it does not stop the loop by
-   itself: a small real effect can hide in a residual that looks white, and the tests below
-   are what guard against adding noise);
+1. residual analysis of the current fit. A residual that is white AND at the instruments'
+   noise floor (within `settled_floor_ratio`) has nothing left to explain: the loop stops.
+   Whiteness alone does not stop it: a small real effect can hide in a residual that looks
+   white but sits above the floor, and the tests below are what guard against adding noise;
 2. screen every physical candidate not yet in the model (`screening`); the significant ones,
    most explanatory first, up to `refits_per_round`, are added through the term interface
    and refitted with all the other free parameters;
 3. each refit is judged on the held-out windows (their initial states fitted, nothing else):
    the drop of the weighted squared error must be positive, and the old residual's
    projection on the change the effect makes there must be beyond chance (one-sided,
-   Newey–West variance; `heldout_comparison`) at `heldout_alpha`, AND the BIC on the fit
+   Newey–West variance; `heldout_comparison`) at `heldout_alpha` and remove at least
+   `min_heldout_gain` of the held-out error, AND the BIC on the fit
    windows (with the effective sample size, N over the residual's variance inflation) must
    fall. The best such effect is kept;
 4. if no physical effect is kept and the residual is not white, the generic dictionary is
@@ -30,20 +32,29 @@ import numpy as np
 from scipy.stats import norm
 
 from rig.config.rig import RigConfig
-from rig.identify.effects import Effect, is_dynamics
+from rig.identify.effects import Effect
 from rig.identify.equation_error import initial_parameters
-from rig.identify.evaluation import Point
-from rig.identify.fitting import FitResult, ParameterVector, integrated_lags, model_parameter
+from rig.identify.evaluation import Evaluator, Point
+from rig.identify.fitting import (
+    FitResult,
+    ParameterVector,
+    Problem,
+    integrated_lags,
+    model_parameter,
+)
 from rig.identify.metrics import error_summary
 from rig.identify.residuals import Analysis, analyse, collect, describe
 from rig.identify.screening import Candidate, Screen, screen
 from rig.identify.settings import IdentifySettings
 from rig.identify.solver import bartlett_long_run
-from rig.identify.study import Study, build_study
+from rig.identify.study import Study, build_study, initial_states
+from rig.identify.windows import make_windows
 from rig.model import RigModel
 from rig.session_data import SessionData
 
 Progress = Callable[[str], None]
+STATE_ITERATIONS = 10  # per window; its few states converge fast from a local fit
+SHORT_HORIZON_S = 0.3  # [s] the first, short windows of a driven fit
 
 
 @dataclass
@@ -127,8 +138,16 @@ class Identifier:
     # ------------------------------------------------------------------ stages
     def stage(self, fit: FitResult, effects: list[AddedEffect]) -> Stage:
         study, horizon = self.study, self.settings.prediction_horizon_s
-        heldout_point, heldout_residuals = study.problem.fit_states(
-            fit.point, study.heldout_windows, self.settings.max_iterations)
+        heldout_point = carried_states(study, fit.point, study.heldout_windows)
+        held_offsets = ParameterVector(study.offset_parameters(heldout=True), {})
+        if held_offsets.free:
+            # Sessions held out whole: their sensor zeros are theirs, fitted with the states.
+            held = study.problem.fit(heldout_point, held_offsets, study.heldout_windows,
+                                     STATE_ITERATIONS)
+            heldout_point, heldout_residuals = held.point, held.residuals
+        else:
+            heldout_point, heldout_residuals = study.problem.fit_states(
+                heldout_point, study.heldout_windows, STATE_ITERATIONS)
         errors = {
             "fit": error_summary(study, fit.point, fit.which, fit.residuals, horizon),
             "heldout": error_summary(study, heldout_point, study.heldout_windows,
@@ -138,17 +157,25 @@ class Identifier:
         analyses = {name: analyse(s) for name, s in signals.items()}
         return Stage(fit, effects, heldout_point, heldout_residuals, errors, analyses)
 
-    def fit(self, point: Point, params: ParameterVector, what: str) -> FitResult:
+    def fit(self, point: Point, params: ParameterVector, what: str,
+            iterations: int | None = None) -> FitResult:
         self.progress(f"fitting {what}")
 
         def report(iteration: int, cost: float) -> None:
             self.progress(f"fitting {what}: iteration {iteration}, cost {cost:.6g}")
 
         return self.study.problem.fit(point, params, self.study.fit_windows,
-                                      self.settings.max_iterations, report)
+                                      iterations or self.settings.max_iterations, report)
 
     def white(self, stage: Stage) -> bool:
         return all(a.white(self.settings.white_fraction) for a in stage.analyses.values())
+
+    def settled(self, stage: Stage) -> bool:
+        """White and at the noise floor in every signal: nothing left for an effect."""
+        ratio = self.settings.settled_floor_ratio
+        return self.white(stage) and all(
+            analysis.rms <= ratio * max(run.signals[name].floor for run in self.study.runs)
+            for name, analysis in stage.analyses.items())
 
     # ------------------------------------------------------------------ base
     def base(self, point: Point) -> Stage:
@@ -157,19 +184,45 @@ class Identifier:
         if study.setup.experiment == "driven":
             self.progress("first estimate by equation error along the measured motion")
             point = initial_parameters(study, point, params)
+            point = self._short_horizon(point, params)
         self.progress("fitting the initial states of the windows")
-        point, _ = study.problem.fit_states(point, study.fit_windows, self.settings.max_iterations)
-        fit = self.fit(point, params, "the base model")
+        point, _ = study.problem.fit_states(point, study.fit_windows, STATE_ITERATIONS)
+        point = repaired(study, point, study.fit_windows)
         if len(study.evaluator.signals) > 1:
-            # Weigh each signal by what is left of it, not by its floor alone, then refit.
-            for name, analysis in self.stage_analyses(fit).items():
+            # Weigh each signal by what is left of it once the states fit, not by its floor
+            # alone: a signal the model cannot yet follow must not swamp the other.
+            residuals = collect(study, point, study.fit_windows)
+            for name, series in residuals.items():
                 floor = max(run.signals[name].floor for run in study.runs)
-                study.evaluator.sigma[name] = max(floor, analysis.rms)
-            fit = self.fit(fit.point, params, "the base model (reweighted)")
+                rms = float(np.sqrt(np.mean(series.residual**2)))
+                study.evaluator.sigma[name] = max(floor, min(rms, 10.0 * floor))
+        fit = self._repair_fit(self.fit(point, params, "the base model"))
         return self.stage(fit, [])
 
-    def stage_analyses(self, fit: FitResult) -> dict[str, Analysis]:
-        return {n: analyse(s) for n, s in collect(self.study, fit.point, fit.which).items()}
+    def _repair_fit(self, fit: FitResult, iterations: int | None = None) -> FitResult:
+        """Refit once more if some window had to be restarted after the fit."""
+        point = repaired(self.study, fit.point, fit.which)
+        if point is fit.point:
+            return fit
+        return self.fit(point, fit.params, "after restarting poor windows", iterations)
+
+    def _short_horizon(self, point: Point, params: ParameterVector) -> Point:
+        """Continuation: fit on short windows first (prediction error over a short horizon,
+        where a poor start cannot make the trajectory wander off), then hand the parameters
+        to the full windows."""
+        study = self.study
+        windows = make_windows(study.runs, SHORT_HORIZON_S, at_closings=True)
+        evaluator = Evaluator(study.runs, windows, study.evaluator.signals,
+                              study.evaluator.tolerances, study.evaluator.sigma)
+        problem = Problem(evaluator, study.setup.state_indices)
+        short = Point(point.model, point.offsets,
+                      initial_states(study.runs, windows, study.setup, point.offsets,
+                                     point.model, self.settings.windows.initial_fit_span_s))
+        self.progress(f"fitting on {len(windows)} short windows first")
+        short, _ = problem.fit_states(short, range(len(windows)), STATE_ITERATIONS)
+        fitted = problem.fit(short, params, list(range(len(windows))), STATE_ITERATIONS * 2)
+        study.evaluator.simulations += evaluator.simulations
+        return params.apply(point, fitted.x)
 
     # ------------------------------------------------------------------ candidates
     def _candidate_point(self, stage: Stage, candidate: Candidate) -> tuple[Point,
@@ -178,10 +231,7 @@ class Identifier:
         values = {**effect.null_values(self.study.ranges), **candidate.shapes,
                   **candidate.step}
         point = stage.fit.point
-        if is_dynamics(effect):
-            model = point.model.with_values({effect.qualified(k): v for k, v in values.items()})
-        else:
-            model = effect.apply(point.model, values)
+        model = effect.apply(point.model, values)
         names = (*candidate.strength, *candidate.shapes)
         free = []
         for name in names:
@@ -194,7 +244,18 @@ class Identifier:
     def trial(self, stage: Stage, candidate: Candidate) -> Trial:
         point, params = self._candidate_point(stage, candidate)
         try:
-            fit = self.fit(point, params, f"with {candidate.effect.name}")
+            if self.study.setup.experiment == "driven":
+                # Nearly linear in the forces: a robust start for the effect's strength.
+                point = initial_parameters(self.study, point, params, phases=1)
+            # The windows' states were fitted to the model without the effect: refit them
+            # first (window by window, cheap) so the joint fit starts with the effect in.
+            point, _ = self.study.problem.fit_states(point, self.study.fit_windows,
+                                                     STATE_ITERATIONS)
+            point = repaired(self.study, point, self.study.fit_windows)
+            # A trial only has to tell whether the effect helps; the one kept is polished.
+            iterations = self.settings.trial_iterations
+            fit = self.fit(point, params, f"with {candidate.effect.name}", iterations)
+            fit = self._repair_fit(fit, iterations)
         except ValueError as error:
             return Trial(candidate, None, 0.0, 0.0, 1.0, math.inf, False,
                          f"refit failed: {error}")
@@ -207,15 +268,21 @@ class Identifier:
         added = len(params.free) - len(stage.params.free)
         delta_bic = float(n_eff * math.log(max(new.fit.cost, 1e-300) / stage.fit.cost)
                           + added * math.log(n_eff))
+        share = mean * len(stage.heldout_residuals) / max(float(stage.heldout_sse().sum()),
+                                                          1e-300)
         passed_heldout = mean > 0 and p_value < self.settings.heldout_alpha
         reasons = []
         if not passed_heldout:
             reasons.append(f"held-out error did not drop beyond chance (p = {p_value:.3g})")
+        elif share < self.settings.min_heldout_gain:
+            passed_heldout = False
+            reasons.append(f"held-out error dropped by only {100 * share:.2g} %")
         if delta_bic >= 0:
             reasons.append(f"BIC does not agree (ΔBIC = {delta_bic:+.1f})")
         accepted = passed_heldout and delta_bic < 0
         reason = "; ".join(reasons) if reasons else (
-            f"held-out error dropped (p = {p_value:.2g}) and ΔBIC = {delta_bic:+.1f}")
+            f"held-out error dropped by {100 * share:.2g} % (p = {p_value:.2g}) and ΔBIC = "
+            f"{delta_bic:+.1f}")
         return Trial(candidate, new, mean, t_value, p_value, delta_bic, accepted, reason)
 
     def round(self, stage: Stage, present: set[str]) -> tuple[Round, Stage | None]:
@@ -253,15 +320,22 @@ class Identifier:
         present: set[str] = set()
         stop = f"reached the maximum of {self.settings.max_effects} effects"
         for _ in range(self.settings.max_effects):
+            if self.settled(stage):
+                stop = "the residual is white and at the instruments' noise floor"
+                break
             record, better = self.round(stage, present)
             rounds.append(record)
             if better is None:
                 stop = ("no candidate effect improves the held-out prediction significantly"
                         + (" (the residual is white)" if self.white(stage) else ""))
                 break
-            stage = better
             present.add(record.kept or "")
             self.progress(f"kept {record.kept}")
+            # Converge the kept model fully before looking for more, so that a later
+            # candidate is not credited with what more iterations would have found anyway.
+            polished = self.fit(better.fit.point, better.params, "the model kept")
+            stage = self.stage(polished, better.effects) if polished.cost < better.fit.cost \
+                else better
         unexplained = []
         if not self.white(stage):
             for name, analysis in stage.analyses.items():
@@ -273,6 +347,54 @@ class Identifier:
                                 time.perf_counter() - start, self.settings)
         result.final_model = final_model(self.study, stage)
         return result
+
+
+def carried_states(study: Study, point: Point, which: list[int]) -> Point:
+    """Start windows `which` from where the fitted window before each of them ends (its
+    simulation run to its end): a far better first guess than a local fit of the data,
+    which a relay closing at the window's start makes poor for the velocities."""
+    ev = study.evaluator
+    states = point.states.copy()
+    conduction = ev.conduction(point.model)
+    targets = set(which)
+    by_end = {(w.run, w.t1): k for k, w in enumerate(ev.windows) if k not in targets}
+    for w in which:
+        window = ev.windows[w]
+        before = by_end.get((window.run, window.t0))
+        if before is None:
+            continue
+        previous = ev.windows[before]
+        try:
+            end = ev.simulate_window(ev.model_for(point.model, previous.run), previous,
+                                     point.states[before], conduction[previous.run],
+                                     np.array([previous.t1]))
+        except (ValueError, ZeroDivisionError, FloatingPointError, OverflowError):
+            continue
+        if np.all(np.isfinite(end[0, :4])):
+            states[w, :4] = end[0, :4]
+    return point.with_states(states)
+
+
+def repaired(study: Study, point: Point, which: list[int]) -> Point:
+    """Windows whose states fell into a poor local minimum (a residual far above the
+    others') restarted from where the window before them ends, kept where that is better."""
+    residuals = study.evaluator.residuals(point, which)
+    if residuals is None:
+        return point
+    rms = np.array([float(np.sqrt(np.mean(r**2))) for r in residuals])
+    poor = [w for w, value in zip(which, rms, strict=True) if value > 3.0 * np.median(rms)]
+    if not poor:
+        return point
+    trial, _ = study.problem.fit_states(carried_states(study, point, poor), poor,
+                                        STATE_ITERATIONS)
+    after = study.evaluator.residuals(trial, poor)
+    if after is None:
+        return point
+    states = point.states.copy()
+    for w, r in zip(poor, after, strict=True):
+        if float(np.sqrt(np.mean(r**2))) < rms[which.index(w)]:
+            states[w] = trial.states[w]
+    return point.with_states(states)
 
 
 def heldout_comparison(study: Study, old: Stage, new: Stage) -> tuple[float, float, float]:
@@ -306,18 +428,9 @@ def heldout_comparison(study: Study, old: Stage, new: Stage) -> tuple[float, flo
 
 
 def final_model(study: Study, stage: Stage) -> RigModel:
-    """The identified model built through the term interface: the set-up's model with the
-    fitted values, then each kept effect applied with its fitted parameters."""
-    values = stage.fit.point.model.values
-    model = study.setup.model
-    fitted = {f.name: values[f.name] for f in stage.params.free
-              if f.kind != "offset" and f.name in model.values}
-    model = model.with_values(fitted)
-    for added in stage.effects:
-        effect = added.effect
-        local = {p.name: values[effect.qualified(p.name)] for p in effect.own_parameters}
-        model = effect.apply(model, local)
-    return model
+    """The identified model: the set-up's model with each kept effect applied through the
+    term interface, at the fitted values (what the last stage fitted)."""
+    return stage.fit.point.model
 
 
 def identify(

@@ -19,6 +19,7 @@ its noise floor, and the commanded switching edges.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,6 +30,9 @@ SIGNALS = ("angle", "displacement")
 MODEL_SIGNAL = {"angle": "theta", "displacement": "y"}
 # Events that mean the motion was disturbed from outside (a hand flick): no window spans one.
 DISTURBANCE_EVENTS = ("flick", "kick", "disturbance")
+# Session metadata that sets a model value for that session only (sessions at several
+# supply voltages are what separates the circuit's effects from the force scale).
+SESSION_VALUES = {"supply_voltage_v": "supply.voltage"}
 
 
 @dataclass
@@ -44,6 +48,24 @@ class Signal:
         return MODEL_SIGNAL[self.name]
 
 
+@dataclass(frozen=True)
+class EdgeTiming:
+    """How well lattice-snapped edges are known: edge n (after the first entry) is at
+    t0 + Δ·steps[n], and (t0, Δ) were estimated with `covariance` [s², s²]. Errors of t0 and
+    Δ move every edge together, so they do not average out over a session: the fit's
+    uncertainties must carry them (`fitting.edge_timing_covariance`)."""
+
+    steps: np.ndarray  # lattice points from the first edge, one per edge
+    covariance: np.ndarray  # (2, 2) of (t0 [s], Δ [s])
+
+    def shifted(self, edge_times: np.ndarray, origin: float, spacing: float) -> np.ndarray:
+        """`edge_times` (first entry the start) with t0 moved by `origin` and Δ by
+        `spacing`."""
+        out = edge_times.astype(float).copy()
+        out[1:] += origin + spacing * self.steps
+        return out
+
+
 @dataclass
 class Run:
     """One session as the fit sees it."""
@@ -54,6 +76,8 @@ class Run:
     edge_levels: np.ndarray
     disturbances: np.ndarray = field(default_factory=lambda: np.zeros(0))  # [s]
     metadata: dict[str, str] = field(default_factory=dict)
+    values: dict[str, float] = field(default_factory=dict)  # model values of this session
+    edge_timing: EdgeTiming | None = None  # set when the edges were snapped to a lattice
 
     @property
     def start(self) -> float:
@@ -77,19 +101,28 @@ def switching_edges(time: np.ndarray, level: np.ndarray) -> tuple[np.ndarray, np
     return times, np.concatenate(([level[0]], level[change]))
 
 
-def lattice_edges(edge_times: np.ndarray, sample_spacing: float,
-                  point_rate: float | None = None) -> tuple[np.ndarray, str]:
-    """Edges snapped to the lattice the generator plays them on, and how.
+def lattice_edges(time: np.ndarray, level: np.ndarray, point_rate: float | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, str, EdgeTiming | None]:
+    """Edges of a sampled 0/1 signal snapped to the lattice the generator plays them on:
+    (times, levels, how, timing), first entry the level at the first sample as in
+    `switching_edges`; `timing` (None when not snapped) says how well the lattice is known.
 
     The generator switches only at multiples of its point period, on its own clock, so the
-    true edges lie on t0 + n·Δ. Each sampled edge is known to ±half a sample; fitting t0 and
-    Δ (which absorbs the clock-rate difference) to all of them gives every edge to a small
-    fraction of a sample. Δ is 1/point_rate when that is known, else the shortest interval
-    between edges when every interval is a whole multiple of it (a periodic wave). Kept as
-    they are when no lattice fits within the sampling error."""
+    true edges lie on t0 + n·Δ (Δ absorbs the clock-rate difference). Δ is 1/point_rate when
+    that is known, else the shortest interval between edges when every interval is a whole
+    multiple of it (a periodic wave). A straight line through the midpoints gives a first
+    t0, Δ; then every edge must lie between the last sample still at the old level and the
+    first at the new one, and with many edges at all phases of the sampling these brackets
+    pin the lattice far below the sample spacing. The refinement maximises the likelihood of
+    the brackets with each sampling instant jittered (Gaussian, its spread fitted too, at
+    least 1 % of a sample). Kept as midpoints when no lattice fits within the sampling
+    error. The covariance of t0, Δ is the inverse Hessian of that likelihood."""
+    edge_times, edge_levels = switching_edges(time, level)
     edges = edge_times[1:]
     if len(edges) < 4:
-        return edge_times, "midpoints of the samples around each change (too few edges)"
+        return edge_times, edge_levels, ("midpoints of the samples around each change (too "
+                                         "few edges)"), None
+    sample_spacing = float(np.median(np.diff(time)))
     intervals = np.diff(edges)
     if point_rate is not None:
         spacing = 1.0 / point_rate
@@ -97,9 +130,10 @@ def lattice_edges(edge_times: np.ndarray, sample_spacing: float,
         spacing = float(np.median(intervals[intervals < np.quantile(intervals, 0.1)
                                             + sample_spacing]))
     if spacing <= 2.0 * sample_spacing:
-        return edge_times, ("midpoints of the samples around each change (the point lattice "
-                            "is finer than the sampling)")
-    steps = np.round((edges - edges[0]) / spacing)
+        return edge_times, edge_levels, ("midpoints of the samples around each change (the "
+                                         "point lattice is finer than the sampling)"), None
+    # Whole points between successive edges, each interval on its own (no error builds up).
+    steps = np.concatenate(([0.0], np.cumsum(np.round(intervals / spacing))))
     design = np.column_stack([np.ones(len(edges)), steps])
     inliers = np.ones(len(edges), dtype=bool)
     for _ in range(3):  # a robust line: a sample read at a badly jittered instant is dropped
@@ -107,11 +141,65 @@ def lattice_edges(edge_times: np.ndarray, sample_spacing: float,
         scatter = edges - (origin + fitted * steps)
         inliers = np.abs(scatter) <= 0.75 * sample_spacing
     if inliers.mean() < 0.9:
-        return edge_times, "midpoints of the samples around each change (no lattice fits)"
+        return edge_times, edge_levels, ("midpoints of the samples around each change (no "
+                                         "lattice fits)"), None
+    binary = (np.asarray(level) > 0).astype(np.int64)
+    change = np.flatnonzero(np.diff(binary) != 0) + 1
+    origin, fitted, cov = _bracketed_lattice(time[change - 1][inliers], time[change][inliers],
+                                             steps[inliers], origin, fitted, sample_spacing)
     snapped = np.concatenate(([edge_times[0]], origin + fitted * steps))
-    return snapped, (f"snapped to a lattice of {fitted:.9g} s (scatter "
-                     f"{1e3 * float(np.std(scatter[inliers])):.3g} ms RMS over "
-                     f"{int(inliers.sum())} of {len(edges)} edges)")
+    sigma_origin = math.sqrt(max(cov[0, 0], 0.0))
+    return snapped, edge_levels, (
+        f"snapped to a lattice of {fitted:.9g} s, origin ± {1e6 * sigma_origin:.2g} µs "
+        f"(midpoint scatter {1e3 * float(np.std(scatter[inliers])):.3g} ms RMS over "
+        f"{int(inliers.sum())} of {len(edges)} edges)"), EdgeTiming(steps, cov)
+
+
+def _bracketed_lattice(before: np.ndarray, after: np.ndarray, steps: np.ndarray,
+                       origin: float, spacing: float, sample_spacing: float
+                       ) -> tuple[float, float, np.ndarray]:
+    """Maximum-likelihood t0, Δ of edges t0 + n·Δ each lying between the sample times
+    `before` and `after` whose true instants scatter with a fitted Gaussian spread, and
+    their covariance."""
+    from scipy.optimize import minimize
+    from scipy.special import log_ndtr
+
+    span = float(steps.max()) or 1.0
+    floor = 0.01 * sample_spacing
+
+    def negative_log_likelihood(z: np.ndarray) -> float:
+        edge = origin + z[0] * sample_spacing + (spacing + z[1] * sample_spacing / span) * steps
+        sigma = floor + sample_spacing * math.exp(z[2])
+        return -float(np.sum(log_ndtr((edge - before) / sigma)
+                             + log_ndtr((after - edge) / sigma)))
+
+    start = np.array([0.0, 0.0, math.log(0.1)])
+    simplex = np.vstack([start, start + np.diag([0.1, 0.1, 1.0])])  # tenths of a sample
+    best = minimize(negative_log_likelihood, start, method="Nelder-Mead",
+                    options={"initial_simplex": simplex, "xatol": 1e-4, "fatol": 1e-7,
+                             "maxiter": 4000})
+    scale = np.diag([sample_spacing, sample_spacing / span, 1.0])
+    cov_z = np.linalg.pinv(_hessian(negative_log_likelihood, best.x, 0.02))
+    cov = (scale @ cov_z @ scale)[:2, :2]
+    return (origin + best.x[0] * sample_spacing,
+            spacing + best.x[1] * sample_spacing / span, cov)
+
+
+def _hessian(function: Callable[[np.ndarray], float], x: np.ndarray, step: float
+             ) -> np.ndarray:
+    """Central-difference Hessian of a smooth scalar function."""
+    n = len(x)
+    out = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i, n):
+            total = 0.0
+            for si, sj, sign in ((1, 1, 1), (1, -1, -1), (-1, 1, -1), (-1, -1, 1)):
+                moved = x.copy()
+                moved[i] += si * step
+                moved[j] += sj * step
+                total += sign * function(moved)
+            out[i, j] = out[j, i] = total / (4 * step * step)
+    return out
 
 
 def fourth_difference_noise(values: np.ndarray) -> float:
@@ -196,6 +284,7 @@ def prepare_run(session: SessionData, name: str, signals: tuple[str, ...],
     switching waveform, if known (else the session's metadata `waveform_point_rate_hz`),
     lets the edges be snapped to the generator's lattice."""
     prepared: dict[str, Signal] = {}
+    timing = None
     for signal in signals:
         if signal == "angle":
             prepared[signal] = angle_signal(session)
@@ -205,16 +294,19 @@ def prepare_run(session: SessionData, name: str, signals: tuple[str, ...],
             raise ValueError(f"unknown signal {signal!r}; known: {SIGNALS}")
     metadata = dict(session.metadata)
     if session.switching is not None and len(session.switching.time):
-        edge_times, edge_levels = switching_edges(session.switching.time,
-                                                  session.switching.level)
         if point_rate is None and "waveform_point_rate_hz" in metadata:
             point_rate = float(metadata["waveform_point_rate_hz"])
-        spacing = float(np.median(np.diff(session.switching.time)))
-        if metadata.get("switching_edges") != "exact":
-            edge_times, how = lattice_edges(edge_times, spacing, point_rate)
+        if metadata.get("switching_edges") == "exact":
+            edge_times, edge_levels = switching_edges(session.switching.time,
+                                                      session.switching.level)
+        else:
+            edge_times, edge_levels, how, timing = lattice_edges(
+                session.switching.time, session.switching.level, point_rate)
             metadata["switching_edges"] = how
     else:
         first = min(s.time[0] for s in prepared.values())
         edge_times, edge_levels = np.array([first]), np.array([0], dtype=np.int64)
     disturbances = np.array([e.time for e in session.events if e.kind in DISTURBANCE_EVENTS])
-    return Run(name, prepared, edge_times, edge_levels, disturbances, metadata)
+    values = {model_name: float(metadata[key]) for key, model_name in SESSION_VALUES.items()
+              if key in metadata}
+    return Run(name, prepared, edge_times, edge_levels, disturbances, metadata, values, timing)

@@ -35,8 +35,8 @@ def prediction_errors(study: Study, point: Point, which: list[int],
             continue
         times = np.unique(np.concatenate([window.times, ahead.times]))
         try:
-            raw = ev.simulate_window(point.model, window, point.states[w],
-                                     conduction[window.run], times, ahead.t1)
+            raw = ev.simulate_window(ev.model_for(point.model, window.run), window,
+                                     point.states[w], conduction[window.run], times, ahead.t1)
         except (ValueError, ZeroDivisionError, FloatingPointError, OverflowError):
             continue
         prediction = ev.predict(point.model, raw, window, point.offsets, times)

@@ -131,7 +131,9 @@ def report_document(result: Identification) -> dict[str, Any]:
         "uncertainty_method": (
             "sandwich covariance H⁻¹MH⁻¹ of the global parameters with the window states "
             "profiled out, M a Newey–West (Bartlett) long-run estimate within windows; the "
-            "reported stderr is the larger of it and the white-noise σ²H⁻¹"),
+            "reported stderr is the larger of it and the white-noise σ²H⁻¹, plus (in "
+            "quadrature) what the uncertainty of the switching edges' lattice adds "
+            "(stderr_edge_timing)"),
         "settings": result.settings.model_dump(),
         "runtime_s": result.seconds,
         "simulations": study.evaluator.simulations,
@@ -229,7 +231,7 @@ def _plot_candidates(result: Identification, directory: Path) -> Path | None:
     colours = ["tab:green" if c.significant else "tab:gray" for c in candidates][::-1]
     ax.barh(names, values, color=colours)
     ax.set_xscale("log")
-    ax.set_xlabel("explained sum of squares, first round (green: refitted)")
+    ax.set_xlabel("explained sum of squares, first round (green: significant)")
     figure.tight_layout()
     path = directory / "candidates.png"
     figure.savefig(path, dpi=110)
@@ -285,12 +287,14 @@ def markdown(document: dict[str, Any], plots: list[Path]) -> str:
     lines += ["", "## The loop", ""]
     for number, round_ in enumerate(document["rounds"], start=1):
         lines += [f"### Round {number} ({round_['seconds']:.1f} s)", "",
-                  "| candidate | category | explained SS | score | p | refitted |",
-                  "|---|---|---|---|---|---|"]
+                  "| candidate | category | explained SS | score | p | significant | refitted |",
+                  "|---|---|---|---|---|---|---|"]
+        refitted = {t["effect"] for t in round_["refits"]}
         for c in round_["candidates"]:
             lines.append(f"| {c['effect']} | {c['category']} | {_fmt(c['explained_ss'])} | "
                          f"{_fmt(c['score_statistic'])} | {_fmt(c['p_value'])} | "
-                         f"{'yes' if c['significant'] else 'no'} |")
+                         f"{'yes' if c['significant'] else 'no'} | "
+                         f"{'yes' if c['effect'] in refitted else 'no'} |")
         lines.append("")
         for t in round_["refits"]:
             verdict = "kept" if t["kept"] else "rejected"

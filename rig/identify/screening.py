@@ -102,7 +102,8 @@ class Screen:
     def __init__(self, study: Study, fit: FitResult) -> None:
         self.study = study
         self.fit = fit
-        self.point = fit.point
+        self.point = Point(study.superset_of(fit.point.model), fit.point.offsets,
+                           fit.point.states)
         self.which = fit.which
         self.residual = fit.residuals
         self.projector = Projector(fit.blocks, fit.lags)
@@ -238,6 +239,12 @@ class Screen:
                 columns[name] = self.project_single(self.column(effect, base, name))
             except FloatingPointError:
                 continue
+        lower = {n: effect.parameter(n).lower - base[n] for n in names}
+        upper = {n: effect.parameter(n).upper - base[n] for n in names}
+
+        def limits(chosen: list[str]) -> tuple[np.ndarray, np.ndarray]:
+            return (np.array([lower[n] for n in chosen]), np.array([upper[n] for n in chosen]))
+
         selected: list[str] = []
         statistic_total, p_last = 0.0, 1.0
         residual = self.residual
@@ -248,16 +255,16 @@ class Screen:
                 if name in selected:
                     continue
                 chosen = [columns[n] for n in (*selected, name)]
-                bound = np.full(len(chosen), math.inf)
-                _, gain, _ = self._test(_by_window(chosen), -bound, bound)
+                _, gain, _ = self._test(_by_window(chosen), *limits([*selected, name]))
                 if gain > best_gain:
                     best_name, best_gain = name, gain
             if best_name is None:
                 break
             # The marginal score of the new feature, given those already chosen.
             marginal = self._orthogonal(columns[best_name], [columns[n] for n in selected])
-            bound = np.full(1, math.inf)
-            _, _, best_stat = self._test(_by_window([marginal]), -bound, bound, residual)
+            unbounded = np.full(1, math.inf)
+            _, _, best_stat = self._test(_by_window([marginal]), -unbounded, unbounded,
+                                         residual)
             p_value = float(chi2.sf(best_stat, 1))
             if p_value >= threshold:
                 break
@@ -265,8 +272,7 @@ class Screen:
             statistic_total += best_stat
             p_last = p_value
             chosen = [columns[n] for n in selected]
-            bound = np.full(len(chosen), math.inf)
-            phi, _, _ = self._test(_by_window(chosen), -bound, bound)
+            phi, _, _ = self._test(_by_window(chosen), *limits(selected))
             fitted = self._flatten(_by_window(chosen)) @ phi
             residual = [r + f for r, f in zip(self.residual, self._unflatten(fitted),
                                                strict=True)]
@@ -274,8 +280,7 @@ class Screen:
             return Candidate(effect, (), {}, {}, 0.0, 0.0, 1, 1.0, tests=len(columns),
                              note="no feature adds significantly")
         chosen = [columns[n] for n in selected]
-        bound = np.full(len(chosen), math.inf)
-        phi, explained, _ = self._test(_by_window(chosen), -bound, bound)
+        phi, explained, _ = self._test(_by_window(chosen), *limits(selected))
         return Candidate(effect, tuple(selected), {}, dict(zip(selected, map(float, phi),
                                                                strict=True)),
                          explained, statistic_total, len(selected), p_last,

@@ -34,8 +34,9 @@ class IdentifySettings(StrictModel):
     )
     holdout: Literal["auto", "interleaved", "last-session"] = Field(
         "auto",
-        description="held-out windows: the last session when there are several, else every "
-        "third window (`interleaved`)",
+        description="held-out windows: every `holdout_every`-th window of each session "
+        "(`interleaved`, also what `auto` picks), or the last session whole (`last-session`, "
+        "its sensor offsets then fitted with its windows' states)",
     )
     holdout_every: int = Field(3, ge=2, le=20, description="interleaved: every n-th window")
     screen_alpha: float = Field(
@@ -47,7 +48,13 @@ class IdentifySettings(StrictModel):
         0.01, gt=0, lt=1,
         description="level of the one-sided paired test that the held-out error dropped",
     )
-    refits_per_round: int = Field(3, ge=1, le=20, description="best candidates refitted")
+    refits_per_round: int = Field(2, ge=1, le=20, description="best candidates refitted")
+    min_heldout_gain: float = Field(
+        0.01, ge=0, lt=1,
+        description="an effect is kept only if it removes at least this fraction of the "
+        "held-out weighted squared error (real data always hold tiny systematics that are "
+        "significant and useless)",
+    )
     max_effects: int = Field(4, ge=0, le=20, description="effects added at most")
     generic_max_features: int = Field(
         3, ge=1, le=11, description="features of the generic dictionary turned on at most"
@@ -57,7 +64,18 @@ class IdentifySettings(StrictModel):
         description="a residual counts as white when a linear predictor from its own past "
         "explains less than this fraction of its variance",
     )
+    settled_floor_ratio: float = Field(
+        1.15, ge=1, le=10,
+        description="the loop stops when every residual is white and its RMS is within this "
+        "factor of the signal's noise floor (nothing is left for an effect to explain)",
+    )
     max_iterations: int = Field(40, ge=1, le=500, description="Levenberg–Marquardt iterations")
+    trial_iterations: int = Field(
+        40, ge=1, le=500,
+        description="iterations of a candidate's trial refit (the effect kept is then "
+        "refitted with max_iterations); fewer is faster, but a refit stopped early can miss "
+        "an effect that is there",
+    )
     prediction_horizon_s: float = Field(
         0.25, gt=0, le=10,
         description="horizon of the short-horizon prediction error: each window's end state "

@@ -2,10 +2,12 @@
 their windows (fit and held-out), the evaluator, the starting point and the base parameter
 set, and the superset model.
 
-The superset model is the set-up's model with every candidate dynamics effect of the library
-added at its null (where it contributes exactly nothing). It is compiled once; adding an
-effect during the loop only frees its parameters, so no candidate ever waits for a compile.
-Relay and sensor candidates need no compile and are added as terms when tried."""
+The models fitted are real models built through the term interface: the set-up's model, then
+each kept effect applied. Screening needs the sensitivity to every candidate at once, so it
+works on the superset model: the current model with every candidate dynamics effect of the
+library added at its null (where it contributes exactly nothing). The superset's terms are
+fixed, so it is compiled once; screening a candidate only changes its values. Relay and
+sensor candidates need no compile and are added as terms when tried."""
 
 from __future__ import annotations
 
@@ -50,6 +52,7 @@ class Study:
     candidates: tuple[Effect, ...]  # physical, in library order
     generic: tuple[Effect, ...]
     ties: dict[str, str]  # qualified tied parameter -> its source
+    superset: RigModel  # every dynamics candidate at its null (values refreshed per use)
 
     @property
     def fit_windows(self) -> list[int]:
@@ -59,13 +62,30 @@ class Study:
     def heldout_windows(self) -> list[int]:
         return [k for k, w in enumerate(self.windows) if w.heldout]
 
-    def offset_parameters(self) -> list[FreeParameter]:
+    def offset_parameters(self, heldout: bool = False) -> list[FreeParameter]:
+        """The sensor offsets of the sessions that have fit windows (or, `heldout`, of the
+        sessions held out whole: nuisance there, fitted with the held-out windows' states)."""
+        fitted = {w.run for w in self.windows if not w.heldout}
         out = []
         for k, run in enumerate(self.runs):
+            if (k in fitted) == heldout:
+                continue
             for signal in self.setup.signals:
                 scale = run.signals[signal].floor * 10
                 out.append(offset_parameter(k, run.name, signal, scale))
         return out
+
+    def superset_of(self, model: RigModel) -> RigModel:
+        """The superset model with the values of `model` (which holds the set-up's terms,
+        kept effects and perhaps relay or sensor terms the superset lacks)."""
+        changed = {k: v for k, v in model.values.items()
+                   if k in self.superset.values and self.superset.values[k] != v}
+        superset = self.superset.with_values(changed) if changed else self.superset
+        for term in model.terms:
+            if all(t.name != term.name for t in superset.terms):
+                superset = superset.with_term(term, {p.name: model.values[term.qualified(p)]
+                                                     for p in term.parameters})
+        return superset
 
     def base_parameters(self, model: RigModel) -> ParameterVector:
         free = [model_parameter(model, name) for name in self.setup.free]
@@ -162,7 +182,7 @@ def build_study(
     evaluator = Evaluator(runs, windows, signals, setup.tolerances, sigma)
     problem = Problem(evaluator, setup.state_indices)
     study = Study(setup, runs, windows, evaluator, problem, holdout, ranges, candidates,
-                  generic, ties)
-    states = initial_states(runs, windows, setup, offsets, superset,
+                  generic, ties, superset)
+    states = initial_states(runs, windows, setup, offsets, model,
                             settings.windows.initial_fit_span_s)
-    return study, Point(superset, offsets, states)
+    return study, Point(model, offsets, states)

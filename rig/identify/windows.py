@@ -113,7 +113,9 @@ def make_windows(runs: list[Run], length: float, at_closings: bool) -> list[Wind
 def assign_holdout(windows: list[Window], runs: int, mode: str, every: int) -> str:
     """Mark held-out windows; return a description of the choice."""
     if mode == "auto":
-        mode = "last-session" if runs >= 2 else "interleaved"
+        # Interleaved even with several sessions: sessions often differ on purpose (supply
+        # voltages), and what separates effects is having every session in the fit.
+        mode = "interleaved"
     if mode == "last-session":
         if runs < 2:
             raise ValueError("holdout 'last-session' needs at least two sessions")

@@ -223,6 +223,7 @@ def _switch_mode(terms, core, p, t, x, modes, relay, g, scratch, required):
         types.int64[::1],
     ),
     cache=True,
+    nogil=True,  # callers may run simulations on several threads
 )
 def initial_modes(terms, core, p, t, x, relay, modes):
     """Choose the consistent mode for a state (used at start and after kicks)."""
@@ -277,6 +278,7 @@ _STEP_ARGS = (
         *_STEP_ARGS,
     ),
     cache=True,
+    nogil=True,  # callers may run simulations on several threads
 )
 def integrate_segment(
     terms,
@@ -439,6 +441,7 @@ def integrate_segment(
         *_STEP_ARGS,
     ),
     cache=True,
+    nogil=True,  # callers may run simulations on several threads
 )
 def integrate_edges(
     terms,

@@ -281,7 +281,8 @@ def refit_clocks(raw: RawRecording) -> dict[str, dict[str, float]]:
         columns = raw.streams.get(name)
         if columns is None or not _has_receive_times(columns):
             continue
-        sync_ns, device_time_s, report[name] = _offline_clock(name, columns)
+        sync_ns, device_time_s, report[name] = _offline_clock(name, columns,
+                                                              _stream_delay_s(raw, name))
         if name == "encoder":
             old_encoder_sync = columns["sync_time_ns"].copy()
         columns["sync_time_ns"] = sync_ns
@@ -298,13 +299,23 @@ def refit_clocks(raw: RawRecording) -> dict[str, dict[str, float]]:
     return report
 
 
+def _stream_delay_s(raw: RawRecording, name: str) -> float:
+    """The known delay from a stream's sample to its last byte arriving (frame length over
+    the baud rate, a measuring cycle), as the session recorded it (`<stream>_delay_s`);
+    0 for recordings made before it was stored."""
+    value = raw.metadata.get(SESSION_METADATA, {}).get(f"{name}_delay_s")
+    return float(value) if value is not None else 0.0
+
+
 def _offline_clock(
     name: str,
     columns: dict[str, np.ndarray],
+    delay_s: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
-    """(sync ns, device time s, fit summary) of one stream, fitted over the whole session.
-    The laser's device time is a sample number on a nominal-rate grid: it is renumbered
-    (untraced losses, silences) before its clock is fitted."""
+    """(sync ns, device time s, fit summary) of one stream, fitted over the whole session,
+    the known transport delay `delay_s` taken out. The laser's device time is a sample
+    number on a nominal-rate grid: it is renumbered (untraced losses, silences) before its
+    clock is fitted."""
     from rig.sync import fit_clock, fit_sample_clock
 
     device = columns["device_time_s"]
@@ -321,6 +332,7 @@ def _offline_clock(
                 receive,
                 1.0 / period,
                 initial_index=np.round((device - first) / period).astype(np.int64),
+                transport_delay_s=delay_s,
             )
             summary = {
                 **fit.clock.summary(),
@@ -328,7 +340,7 @@ def _offline_clock(
                 "rate_hz": fit.rate_hz,
             }
             return fit.clock.host_time_ns, first + fit.device_time_s, summary
-    fit_result = fit_clock(device, receive)
+    fit_result = fit_clock(device, receive, transport_delay_s=delay_s)
     return fit_result.host_time_ns, device, fit_result.summary()
 
 
@@ -352,7 +364,7 @@ def session_info(path: str | Path) -> dict[str, Any]:
     for name in ("encoder", "laser"):
         columns = raw.streams.get(name)
         if columns is not None and _has_receive_times(columns) and len(columns["sync_time_ns"]):
-            clock_fits[name] = _offline_clock(name, columns)[2]
+            clock_fits[name] = _offline_clock(name, columns, _stream_delay_s(raw, name))[2]
     ends = [info["last_s"] for info in streams.values() if info["samples"]]
     return {
         "path": str(path),

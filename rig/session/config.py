@@ -81,6 +81,27 @@ class SafetyConfig(StrictModel):
     )
 
 
+class SyncConfig(StrictModel):
+    """Delays from a sample to its message's last byte leaving the instrument, taken out by the
+    clock sync so that streams with different delays line up (rig/session/delays.py)."""
+
+    encoder_delay_s: float | None = Field(
+        None,
+        ge=0,
+        le=0.1,
+        description="from the encoder read to its message's last byte on the wire [s]; none: "
+        "from the protocol (rigenc-v1 at 1 Mbaud: 0.29 ms; legacy-a7: about 1.9 ms)",
+    )
+    laser_delay_s: float | None = Field(
+        None,
+        ge=0,
+        le=0.1,
+        description="from the laser's measurement to its value's last byte on the wire [s]; "
+        "none: one measuring cycle plus the value's bytes (0.57 ms at 2.5 kHz, binary, "
+        "115200 baud; the cycle is UNCERTAIN)",
+    )
+
+
 class SessionConfig(StrictModel):
     """One lab session."""
 
@@ -113,6 +134,7 @@ class SessionConfig(StrictModel):
     laser_mount: LaserMountConfig = LaserMountConfig()
     thermal: ThermalConfig = ThermalConfig()
     safety: SafetyConfig = SafetyConfig()
+    sync: SyncConfig = SyncConfig()
     twins: TwinsConfig | Path | None = Field(
         None,
         description="the simulated rig used by instruments set to 'twin': a twins table or file",

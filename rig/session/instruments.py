@@ -24,8 +24,8 @@ def with_twin_addresses(
     config: SessionConfig, twins: TwinAddresses, twins_config: TwinsConfig
 ) -> SessionConfig:
     """The config with every "twin" port or resource replaced by the twins' one. A twin's
-    calibration is known exactly, so it is used too: the encoder's zero and protocol, and
-    where the laser sees the support at rest."""
+    calibration is known exactly, so it is used too: the encoder's zero and protocol, the
+    laser's measuring range, and where it sees the support at rest."""
     encoder, laser, generator = config.encoder_config, config.laser_config, config.generator_config
     update: dict[str, object] = {}
     if encoder.port == TWIN:
@@ -40,7 +40,9 @@ def with_twin_addresses(
         )
     if laser.port == TWIN:
         sensor = twins_config.laser
-        update["laser"] = laser.model_copy(update={"port": twins.laser_port})
+        update["laser"] = laser.model_copy(
+            update={"port": twins.laser_port, "measuring_range_mm": sensor.measuring_range_mm}
+        )
         if config.laser_mount.zero_mm is None:
             update["laser_mount"] = config.laser_mount.model_copy(
                 update={

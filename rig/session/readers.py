@@ -13,10 +13,14 @@ from rig.session.output import GeneratorLink
 
 BatchT = TypeVar("BatchT")
 
+# Each read waits up to this long for the first byte, then takes every byte waiting. Reading
+# as soon as bytes come (not on a timer) is what lets the clock sync find samples read the
+# moment they arrived: behind a USB chip that sends 62-byte packets, only a packet that ends
+# on a frame's end, read at once, shows the transport's true floor.
 READ_TIMEOUT_S = 0.1
-# Reads at most this often, each taking every byte waiting: far inside the tens of
-# milliseconds a serial port's buffer holds at high rates, yet not one read per frame.
-READ_PERIOD_S = 0.005
+# After a read without samples (a driver that does not wait, a partial frame): a pause, so a
+# reader can never spin.
+IDLE_WAIT_S = 0.001
 
 
 class StreamReader(threading.Thread, Generic[BatchT]):
@@ -51,7 +55,6 @@ class StreamReader(threading.Thread, Generic[BatchT]):
 
     def run(self) -> None:
         while not self._stop_requested.is_set():
-            started = time.monotonic()
             try:
                 batch = self._read(READ_TIMEOUT_S)
             except Exception as error:  # any driver failure ends this stream, said plainly
@@ -70,7 +73,8 @@ class StreamReader(threading.Thread, Generic[BatchT]):
                     "(stuck or disconnected)"
                 )
                 return
-            self._stop_requested.wait(READ_PERIOD_S - (time.monotonic() - started))
+            else:
+                self._stop_requested.wait(IDLE_WAIT_S)
 
 
 class GeneratorWatch(threading.Thread):

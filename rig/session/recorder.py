@@ -94,31 +94,6 @@ class _End:
     detail: dict[str, Any]
 
 
-class _MonotonicSync:
-    """The online clock map, never running backwards: when a refit lowers the line, samples
-    are held at 1 ns past the previous one rather than reordered (LSL's monotonize), so the
-    recording keeps the stream's order. `break_s` [session s] must exceed any host stall
-    short of a lost instrument: a stall is not a device clock break."""
-
-    def __init__(self, break_s: float) -> None:
-        self._sync = OnlineClockSync(break_s=break_s)
-        self._last_ns: int | None = None
-
-    def update(self, device_s: np.ndarray, receive_ns: np.ndarray) -> np.ndarray:
-        mapped = self._sync.update(device_s, receive_ns)
-        if len(mapped) == 0:
-            return mapped
-        floor = np.arange(len(mapped), dtype=np.int64)
-        if self._last_ns is not None:
-            floor += self._last_ns + 1
-        else:
-            floor += int(mapped[0])
-        # Each sample at least 1 ns after the one before it.
-        mapped = np.maximum.accumulate(np.maximum(mapped - floor, 0)) + floor
-        self._last_ns = int(mapped[-1])
-        return mapped
-
-
 class Recorder:
     """Owns the SessionWriter on its own thread; `put_*` may be called from any thread."""
 
@@ -129,6 +104,8 @@ class Recorder:
         monitor: SessionMonitor,
         encoder_baud: float,
         laser_baud: float,
+        encoder_delay_s: float,
+        laser_delay_s: float,
         laser_mount: LaserMount,
         stall_timeout_s: float,
         on_fault: Callable[[str], None],
@@ -143,9 +120,15 @@ class Recorder:
         self._encoder_byte_s = byte_time_s(encoder_baud) / clock.speed
         self._laser_byte_s = byte_time_s(laser_baud) / clock.speed
         # A reader stalled longer than this is reported lost; shorter stalls are no clock break.
+        # Strictly increasing times keep each stream's order in the recording. The delays from
+        # a sample to its last byte (rig.session.delays) are device time, so session time.
         break_s = stall_timeout_s * clock.speed
-        self._encoder_sync = _MonotonicSync(break_s)
-        self._laser_sync = _MonotonicSync(break_s)
+        self._encoder_sync = OnlineClockSync(
+            break_s=break_s, min_step_ns=1, transport_delay_s=encoder_delay_s
+        )
+        self._laser_sync = OnlineClockSync(
+            break_s=break_s, min_step_ns=1, transport_delay_s=laser_delay_s
+        )
         self._mount = laser_mount
         self._laser_zero_mm = laser_mount.zero_mm
         self._held_laser: list[DisplacementBatch] = []

@@ -27,6 +27,7 @@ from rich.console import Console
 from drivers.interfaces import AngleBatch, UploadReport
 from rig.recording import SessionWriter
 from rig.session.config import TWIN, SessionConfig
+from rig.session.delays import encoder_delay_s, laser_delay_s
 from rig.session.guardian import Guardian, GuardianError
 from rig.session.instruments import (
     Instruments,
@@ -132,6 +133,7 @@ class SessionRunner:
         self._output_on_at_s: float | None = None
         self._twins: Any = None
         self._truth_until = -math.inf
+        self.clock: SessionClock | None = None  # the session clock, once the session starts
 
     @property
     def stop_signal(self) -> str | None:
@@ -188,7 +190,7 @@ class SessionRunner:
         instruments = make_instruments(config)
         guardian_ready = self._spawn_guardian(config, stack)
         # Session time 0: before any instrument is opened, so no sample can precede it.
-        clock = SessionClock(self.speed)
+        clock = self.clock = SessionClock(self.speed)
         identities: dict[str, str] = {}
         # The generator first, to put its output in a known state (off) before anything else.
         self._step("connecting to the generator")
@@ -201,9 +203,10 @@ class SessionRunner:
         identities["encoder"] = self._open(instruments.encoder, stack)
         self._step("recording")
         first_encoder = self._first_batches(instruments.encoder.read)
+        delays = _stream_delays(config, identities["encoder"])
         writer = SessionWriter(
             path,
-            self._metadata(config, identities, report.note, start),
+            self._metadata(config, identities, report.note, start, delays),
             self._attachments(config),
             flush_interval_s=config.safety.flush_interval_s,
             counts_per_rev=first_encoder[-1].counts_per_rev,
@@ -215,6 +218,8 @@ class SessionRunner:
             self.monitor,
             encoder_baud=_encoder_baud(config, identities["encoder"]),
             laser_baud=config.laser_config.baud,
+            encoder_delay_s=delays["encoder"],
+            laser_delay_s=delays["laser"],
             laser_mount=LaserMount(config.laser_mount.zero_mm, config.laser_mount.direction),
             stall_timeout_s=config.safety.stall_timeout_s,
             on_fault=self._stop.fault,
@@ -611,6 +616,7 @@ class SessionRunner:
         identities: dict[str, str],
         upload_note: str,
         start: datetime,
+        delays: dict[str, float],
     ) -> dict[str, str]:
         waveform = self.waveform
         metadata = {
@@ -631,6 +637,8 @@ class SessionRunner:
             "rig_config": str(config.rig_config or ""),
         }
         metadata.update({f"{name}_identity": text for name, text in identities.items()})
+        # Taken out of the recorded times; a refit from the stored receive times needs them too.
+        metadata.update({f"{name}_delay_s": f"{delay:.9g}" for name, delay in delays.items()})
         return metadata
 
     def _attachments(self, config: SessionConfig) -> list[tuple[str, str, bytes]]:
@@ -673,6 +681,19 @@ def _encoder_baud(config: SessionConfig, protocol: str) -> int:
     if protocol in ("legacy-a7", "rigenc-v1"):
         return encoder.baud_of(protocol)  # type: ignore[arg-type]
     return encoder.legacy.baud
+
+
+def _stream_delays(config: SessionConfig, protocol: str) -> dict[str, float]:
+    """Each stream's delay from a sample to its last byte on the wire [s] (config.sync, else
+    from how the instrument sends)."""
+    sync = config.sync
+    encoder = sync.encoder_delay_s
+    if encoder is None:
+        encoder = encoder_delay_s(config.encoder_config, protocol)
+    laser = sync.laser_delay_s
+    if laser is None:
+        laser = laser_delay_s(config.laser_config)
+    return {"encoder": encoder, "laser": laser}
 
 
 def _close_quietly(instrument: Any) -> None:

@@ -6,30 +6,38 @@ import itertools
 
 import numpy as np
 
-from drivers.encoder.legacy import LegacyLineDecoder, sketch_line
+from drivers.encoder.legacy import LegacyLineDecoder
 from drivers.encoder.rigenc import RigEncDecoder, encode_frame
 from drivers.encoder.samples import EncoderSamples
+from sim_devices.legacy_sketch import legacy_line, millis
 
 WRAP = 1 << 32
+LINE_PERIOD_S = 1 / 370  # the thesis sketch's loop (thesis 3.4)
+LOOP_JITTER_S = 20e-6  # interrupts stretch a pass now and then
+MILLIS_LAG_MS = 2  # millis() runs up to 2 ms behind the board's time
 
 
 def legacy_stream(
     start_ms: int, n: int, seed: int, straddle: bool = True
 ) -> tuple[bytes, list[bytes], np.ndarray, np.ndarray, np.ndarray]:
-    """`n` sketch passes about 2.7 ms apart: (stream, passes, tim times, counts, a3)."""
+    """`n` sketch passes as the twin prints them, at the sketch's steady pace (LINE_PERIOD_S
+    apart on the board clock, a little jitter, `millis()` as the Arduino core counts it), the
+    first tim() reading `start_ms` or a little more: (stream, passes, tim times, counts, a3).
+    With `straddle`, mins() and secs() often read the clock a millisecond or two earlier."""
     rng = np.random.default_rng(seed)
+    periods = LINE_PERIOD_S + rng.normal(0.0, LOOP_JITTER_S, n)
+    board_s = (start_ms + MILLIS_LAG_MS) / 1000 + np.concatenate([[0.0], np.cumsum(periods[:-1])])
     passes, times, counts, a3s = [], [], [], []
-    m = start_ms
     count = int(rng.integers(0, 1024))
-    for _ in range(n):
+    for t in board_s:
+        m = millis(float(t))
         d1, d2 = (int(rng.integers(0, 2)), int(rng.integers(0, 2))) if straddle else (0, 0)
         count = (count + int(rng.integers(-12, 13))) % 1024
         a3 = int(rng.choice([0, 1, 1021, 1023]))
-        passes.append(sketch_line(count, a3, m, m + d1, m + d1 + d2))
-        times.append(m + d1 + d2)
+        passes.append(legacy_line(max(m - d1 - d2, 0), max(m - d2, 0), m, count, a3))
+        times.append(m)
         counts.append(count)
         a3s.append(a3)
-        m += d1 + d2 + int(rng.integers(2, 4))
     return b"".join(passes), passes, np.array(times), np.array(counts), np.array(a3s)
 
 

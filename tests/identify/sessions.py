@@ -139,3 +139,49 @@ def assert_explained(before: float, after: float, noise: float) -> None:
     assert before > 1.05 * noise, f"the effect was not visible: {before:.4g} vs {noise:.4g}"
     assert 0.9 * noise < after < 1.1 * noise, f"after {after:.4g} vs noise {noise:.4g}"
     assert before**2 - after**2 >= 0.8 * (before**2 - noise**2)
+
+
+# Driven sessions: explicit solenoid and circuit values (truth and the config the fit starts
+# from), the stop out of reach, random relay intervals on a point lattice that is not a
+# multiple of the mains (so the closings meet every mains phase).
+DRIVEN_TRUTH = {"solenoid.a": 3.3e-4, "solenoid.b": 0.037, "solenoid.gap_at_rest": 0.034,
+                "circuit.resistance": 0.6, "supply.phase": 0.7}
+DRIVEN_START = {"solenoid": {"a": 2.8e-4, "b": 0.037, "gap_at_rest": 0.034},
+                "circuit": {"resistance": 0.6}}
+POINT_RATE = 137.0
+# The rig's own firmware (rigenc-v1) stamps each read with micros() as it samples: its stamps
+# scatter by microseconds, not the legacy sketch's 0.1 ms. That matters here: the edges are
+# found from the sampled switching signal, and a closing misplaced by 0.1 ms moves the mains
+# phase of its current pulse enough to leave microns of displacement residual.
+DRIVEN_INSTRUMENTS = Instruments(encoder_rate_hz=1000.0, counts_per_rev=1024,
+                                 laser_noise_m=1.5e-6, timing_jitter_s=1e-5)
+
+
+def driven_truth() -> RigModel:
+    return RigModel.from_config(config_with()).with_values(DRIVEN_TRUTH)
+
+
+def driven_start() -> RigConfig:
+    return config_with(**DRIVEN_START)
+
+
+def switching(duration: float, seed: int):
+    from rig.waveforms import random_intervals
+
+    return random_intervals(0.05, 0.08, round(duration * POINT_RATE), POINT_RATE, seed=seed)
+
+
+def driven_sessions(model: RigModel, volts: tuple[float, ...], duration: float,
+                    directory: Path, seed: int) -> list[tuple[str, SessionData, object]]:
+    """One recorded session per supply voltage (the voltage and the point rate in the
+    session metadata, as a recording would carry them)."""
+    out = []
+    for k, volts_k in enumerate(volts):
+        wave = switching(duration, seed + k)
+        data = record(model.with_values({"supply.voltage": volts_k}), wave, duration,
+                      DRIVEN_INSTRUMENTS, flick=5.0, seed=seed + k)
+        data.metadata["supply_voltage_v"] = repr(volts_k)
+        data.metadata["waveform_point_rate_hz"] = repr(POINT_RATE)
+        path = through_mcap(data, directory / f"driven_{volts_k:g}V.mcap")
+        out.append((path.stem, read_session(path), wave))
+    return out

@@ -1,13 +1,15 @@
-"""Session configs: the shipped ones load, and mistakes are reported with the file and field."""
+"""Session configs: the shipped ones load, their twins' laser sees the support's motion, and
+mistakes are reported with the file and field."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rig.config.loading import ConfigError
-from rig.session.config import TWIN, load_session_config
+from rig.session.config import TWIN, SessionConfig, load_session_config
 from tests.session.session_helpers import REPO
 
 CONFIGS = sorted((REPO / "configs").glob("session-*.toml"))
@@ -61,3 +63,61 @@ def test_instrument_files_and_relative_paths_resolve_from_the_config(tmp_path: P
     assert config.laser_config.port == "/dev/ttyUSB7"
     assert config.laser_config.measuring_range_mm == 50.0
     assert list(config.waveform.build().levels) == [1, 1, 0, 0]
+
+
+TWIN_CONFIGS = [path for path in CONFIGS if "twin" in path.stem]
+
+
+def _support_motion_mm(config: SessionConfig) -> np.ndarray:
+    """The model's support displacement [mm] through the session with the output on: the
+    waveform from its start, the twins' scripted flicks, at the laser's 2.5 kHz."""
+    from rig.config.rig import load_rig_config
+    from rig.model import RigModel, Simulation
+
+    assert config.rig_config is not None
+    plant = config.twins_config.plant
+    model = RigModel.from_config(load_rig_config(config.rig_config))
+    if plant.supply_voltage_v is not None:
+        model = model.with_voltage(plant.supply_voltage_v)
+    edges, levels = config.waveform.build().edges(config.duration_s)
+    changes = sorted(
+        [(float(t), "relay", float(level)) for t, level in zip(edges, levels, strict=True)]
+        + [(f.at_s, "kick", f.dtheta_dot_rad_s) for f in plant.flicks if f.at_s < config.duration_s]
+        + [(config.duration_s, "end", 0.0)]
+    )
+    simulation = Simulation(model, initial=np.zeros(5), t0=0.0)
+    grid = np.arange(0.0, config.duration_s, 1 / 2500)
+    states = []
+    for at, change, value in changes:
+        if at > simulation.time:
+            inside = grid[(grid > simulation.time) & (grid <= at)]
+            states.append(simulation.advance(at, inside))
+        if change == "relay":
+            simulation.set_relay(value > 0)
+        elif change == "kick":
+            simulation.kick(value)
+    return np.concatenate(states)[:, 0] * 1e3
+
+
+@pytest.mark.parametrize("path", TWIN_CONFIGS, ids=[p.stem for p in TWIN_CONFIGS])
+def test_the_twins_laser_is_set_up_to_see_the_support_move(path: Path) -> None:
+    """As an experimenter sets the sensor: the support's motion in each shipped twin session
+    stays within the laser's range (at mid-range an ILD1700-20 saw only ±10 mm, and half of
+    every stroke read "too far")."""
+    config = load_session_config(path)
+    sensor = config.twins_config.laser
+    y_mm = _support_motion_mm(config)
+    assert np.ptp(y_mm) > 15.0  # the support really moves
+    from_start_of_range = sensor.rest_distance_mm + sensor.direction * y_mm
+    from_start_of_range -= sensor.start_of_range_mm
+    outside = (from_start_of_range < 0) | (from_start_of_range > sensor.measuring_range_mm)
+    # Few: none for the periodic and stochastic sessions; the chaotic one's longest
+    # off-stretches swing the support down past the 50 mm sensor's reach for about 1 %.
+    assert outside.mean() < 0.02, f"{outside.mean():.2%} of the samples out of range"
+    # The driver is told the twin's range (its digits mean mm only through it).
+    from rig.session.instruments import TwinAddresses, with_twin_addresses
+
+    addressed = with_twin_addresses(
+        config, TwinAddresses("/dev/null", "/dev/null", "TCPIP::x"), config.twins_config
+    )
+    assert addressed.laser_config.measuring_range_mm == sensor.measuring_range_mm

@@ -64,6 +64,8 @@ def test_laser_zero_at_rest_stream_order_and_final_figures(tmp_path: Path) -> No
         SessionMonitor(),
         encoder_baud=1_000_000,
         laser_baud=115200,
+        encoder_delay_s=0.29e-3,
+        laser_delay_s=0.57e-3,
         laser_mount=LaserMount(None, -1),
         stall_timeout_s=2.0,
         on_fault=faults.append,

@@ -4,6 +4,7 @@ really sent."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -250,3 +251,35 @@ def test_a_host_at_the_wrong_baud_gets_noise_not_samples() -> None:
         with pytest.raises(InstrumentTimeout, match="no known protocol"):
             board.open()
         assert rig.encoder.link.counters.garbled > 0
+
+
+def test_a_host_that_stops_reading_loses_no_frame() -> None:
+    """The new firmware at ten times its rate (280 kB/s) while the host reads nothing for
+    0.5 s: 140 kB, seven times what the pty holds, wait at the twin (a real board and the
+    host's USB stack do not lose them either) and every frame arrives, in order."""
+    protocol = "rigenc-v1"
+    config = fast_config(encoder={"protocol": protocol}, speed=10.0)
+    with TwinRig(config) as rig:
+        board = EncoderBoard(
+            EncoderConfig(port=rig.encoder_port, protocol=protocol, zero_count_12bit=ZERO)
+        )
+        board.open()
+        try:
+            batches = read_for(rig, board.read, 1.0)
+            time.sleep(0.5)  # host time: the reader is stalled
+            queued = rig.encoder.port.queued_bytes
+            batches += read_for(rig, board.read, 2.0, rig.encoder)
+        finally:
+            board.close()
+        truth = _since_last_boot(rig)
+        port = rig.encoder.port
+    assert queued > 100_000
+    assert port.bytes_overflowed == 0 and rig.encoder.overflows == []
+    sequence = concat(batches, "sequence")
+    assert sum(b.dropped for b in batches) == 0
+    assert np.array_equal(sequence, np.arange(sequence[0], sequence[0] + len(sequence)))
+    device_time = concat(batches, "device_time_s")
+    assert device_time[-1] - device_time[0] > 7.5  # 1 + 5 (the stall) + 2 s of plant time
+    got = _keys(device_time, concat(batches, "counts"), concat(batches, "switching"), protocol)
+    truth_keys = _keys(truth["device_time_s"], truth["counts"], truth["switching"], protocol)
+    assert found(got, truth_keys).all()

@@ -171,3 +171,50 @@ def test_a_host_at_the_wrong_baud_reads_noise(port: PtyPort) -> None:
     link.send(b"hello, laser", at=1.0)
     link.pump(2.0, [])
     assert _read_all(host) == b"hello, laser"
+
+
+def _drain(host: serial.Serial, port: PtyPort) -> bytes:
+    """Read as the host while the twin refills the pty from its queue, until both are empty."""
+    received = bytearray()
+    while port.queued_bytes or host.in_waiting:
+        received += host.read(host.in_waiting or 1)
+        port.flush()
+    return bytes(received + _read_all(host))
+
+
+def test_bytes_the_pty_cannot_take_wait_for_the_host(port: PtyPort) -> None:
+    """A host that reads late loses nothing: what the pty (about 20 kB) cannot take stays
+    queued at the twin and follows, in order, as the host drains the port."""
+    host = _open(port)
+    sent = np.random.default_rng(1).integers(0, 256, 200_000, dtype=np.uint8).tobytes()
+    for start in range(0, len(sent), 1000):  # the twin keeps writing; the host reads nothing
+        port.write(sent[start : start + 1000])
+    assert port.queued_bytes > 150_000  # the pty itself took only a small part
+    assert _drain(host, port) == sent
+    assert port.bytes_overflowed == 0 and port.overflows == 0 and port.bytes_discarded == 0
+
+
+def test_a_full_queue_is_an_overflow_counted_not_a_silent_loss(tmp_path: Path) -> None:
+    port = PtyPort(tmp_path / "device", queue_limit_bytes=30_000)
+    try:
+        host = _open(port)
+        sent = bytes(range(256)) * 400  # 102 400 bytes, never read while written
+        for start in range(0, len(sent), 4096):
+            port.write(sent[start : start + 4096])
+        assert port.overflows >= 1 and port.bytes_overflowed > 0
+        received = _drain(host, port)
+        # The oldest bytes got through; the newest, beyond the queue, are the ones counted.
+        assert received == sent[: len(sent) - port.bytes_overflowed]
+    finally:
+        port.close()
+
+
+def test_closing_the_port_discards_what_waited_for_it(port: PtyPort) -> None:
+    host = _open(port)
+    port.write(b"q" * 60_000)
+    waiting = port.queued_bytes
+    assert waiting > 0
+    host.close()
+    port.read()  # the twin notices the close
+    assert not port.host_open
+    assert port.queued_bytes == 0 and port.bytes_discarded == waiting

@@ -42,7 +42,11 @@ def read_for(
         rig.check()
     if twin is not None:
         wait_for(lambda: twin.processed >= end)
-        batches.append(read(0.05))
+        while True:  # until what waited in the port's queue has been read too
+            delivered = twin.port.queued_bytes == 0
+            batches.append(read(0.05))
+            if delivered:
+                return batches
     return batches
 
 

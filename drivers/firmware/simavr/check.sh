@@ -74,7 +74,7 @@ sent = data.count(b"\n")
 step = np.diff(lines.device_time_s) * 1000
 print(f"legacy-a7: {sent} lines, {len(lines)} decoded, dropped {lines.dropped},"
       f" {lines.device_time_s[-1]:.3f} s, steps {step.min():.0f}..{step.max():.0f} ms")
-assert len(lines) == sent - 2 and lines.dropped == 0  # all but the preamble and the last
+assert len(lines) == sent - 1 and lines.dropped == 0  # all but the last (held back)
 assert np.array_equal(lines.counts, positions(lines.sequence) >> 2), "top 10 of 12 bits"
 assert 1 <= step.min() and step.max() <= 6, "device time must run on steadily"
 assert runs_of_40(lines.switching), "the switching signal must follow A3"

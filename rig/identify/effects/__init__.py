@@ -35,6 +35,29 @@ def effects_for(experiment: str, generic: bool = False) -> tuple[Effect, ...]:
     return tuple(e for e in pool if experiment in e.experiments)
 
 
+def parse_effect_spec(spec: str) -> tuple[Effect, dict[str, float]]:
+    """`NAME` or `NAME:param=value,param=value` (local parameter names) -> the library effect
+    and its values; the parameters not given keep their defaults."""
+    name, _, arguments = spec.partition(":")
+    name = name.strip()
+    if name not in LIBRARY:
+        raise ValueError(f"unknown effect {name!r}; the library has: {', '.join(LIBRARY)}")
+    effect = LIBRARY[name]
+    known = {p.name for p in effect.own_parameters}
+    values: dict[str, float] = {}
+    for pair in filter(None, (a.strip() for a in arguments.split(","))):
+        key, sep, value = pair.partition("=")
+        if not sep or key.strip() not in known:
+            raise ValueError(f"effect {name}: expected param=value with param one of "
+                             f"{sorted(known)}, got {pair!r}")
+        try:
+            values[key.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"effect {name}: {key.strip()} must be a number, got "
+                             f"{value!r}") from None
+    return effect, values
+
+
 __all__ = [
     "EXPERIMENTS",
     "FEATURE_FORMULAS",
@@ -47,4 +70,5 @@ __all__ = [
     "is_dynamics",
     "is_relay",
     "is_sensor",
+    "parse_effect_spec",
 ]

@@ -1,22 +1,30 @@
 """Putting a laser capture on the Arduino capture's clock when nothing recorded both: the two
 files start at unrelated moments and their clocks run at slightly different rates.
 
-The physics gives a common event: when the relay closes, the solenoid's pull starts and the
-support's acceleration steps up; when it opens, the pull stops and the acceleration steps
-down. The switching signal is in the Arduino text; the acceleration is in the laser's
-displacement (a Savitzky–Golay second derivative). For a trial offset δ (an event at Arduino
-time e appears at laser time e + δ), the step detector
+The physics gives a common event: when the relay opens, the circuit opens and the solenoid's
+pull stops at once, so the support's acceleration steps down. The switching signal is in the
+Arduino text; the acceleration is in the laser's displacement (a Savitzky–Golay second
+derivative). For a trial offset δ (an event at Arduino time e appears at laser time e + δ),
+the step detector
 
     S(δ) = Σ_edges sign · [mean ÿ over (e+δ, e+δ+w) − mean ÿ over (e+δ−w, e+δ)]
 
-peaks at the true offset. All lags are tried at once by an FFT cross-correlation; then the
-offset is found separately in blocks of the session, and a straight line through them gives
-the offset at the start and the clocks' rate difference. Uncertainties come from a bootstrap
-over the edges of each block. A periodic switching leaves the offset ambiguous by whole
-forcing periods; the pendulums' reaction on the support (−(Ds θ̈ + Dc θ̇²)/ΣM from the
-measured angle) is not periodic with the forcing unless the pendulum locks to it, and picks
-the period. The electrical delay between a closing and the pull (a few ms:
-L/R, the relay) is part of the estimate and is said so."""
+peaks at the true offset. All lags are tried at once by an FFT cross-correlation over every
+edge; then the offset is found from the openings alone, separately in blocks of the session,
+and a straight line through them gives the offset at the start and the clocks' rate
+difference. Uncertainties come from a bootstrap over the edges of each block.
+
+Why openings only: at a closing the current builds up from zero over the circuit's L/R with
+a transient that depends on the mains phase and overshoots (the pull peaks some 8 ms after
+the closing), so the closings' step sits a few ms late by an amount no simple correction
+gets right to a millisecond. Their lag behind the openings is measured and reported (the
+pull's build-up, from the data). The assumption said plainly: the relay stops conducting
+when it is commanded off, as the model's ideal relay does; a thyristor relay that waits for
+the current's zero would put the estimate late by up to half a mains period.
+
+A periodic switching leaves the offset ambiguous by whole forcing periods; the pendulums'
+reaction on the support (−(Ds θ̈ + Dc θ̇²)/ΣM from the measured angle) is not periodic with
+the forcing unless the pendulum locks to it, and picks the period."""
 
 from __future__ import annotations
 
@@ -27,6 +35,10 @@ import numpy as np
 from scipy.signal import correlate, correlation_lags, fftconvolve, savgol_filter
 
 STEP_WINDOW_S = 0.02  # [s] averaging on each side of an edge (two 100 Hz ripple periods)
+# The detector's sample n compares samples ≥ n with those < n: it is centred at n − ½.
+DETECTOR_CENTRE = 0.5
+MIN_OPENINGS = 8
+FINE_SPAN_S = 0.25  # [s] searched about the coarse offset (clock drift over a capture)
 BLOCKS = 4
 BOOTSTRAP = 200
 DECISIVE_Z, DECISIVE_MARGIN = 5.0, 3.0
@@ -34,21 +46,37 @@ DECISIVE_Z, DECISIVE_MARGIN = 5.0, 3.0
 
 @dataclass
 class Alignment:
-    offset_s: float  # laser time of an event minus its Arduino time, at Arduino time 0
+    """Laser time = Arduino time + offset, the offset growing at the clocks' rate
+    difference: offset_s + 1e-6 rate_ppm (t − reference_time_s) at Arduino time t. The
+    reference is the openings' weighted centre, where the offset is known best (its error
+    and the rate's are uncorrelated there)."""
+
+    reference_time_s: float  # [s] Arduino time
+    offset_s: float  # laser time of an event minus its Arduino time, at the reference time
     offset_stderr_s: float
     rate_ppm: float  # how much faster the laser clock runs [ppm]
     rate_stderr_ppm: float
-    edges: int
+    edges: int  # relay openings the offset rests on
     method: str
+    closing_lag_s: float = math.nan  # how much later the closings' step appears
+    closing_lag_stderr_s: float = math.nan
     ambiguous_period_s: float = 0.0  # > 0: the offset is only known modulo this
 
-    def laser_to_arduino(self, laser_time: np.ndarray) -> np.ndarray:
-        return (laser_time - self.offset_s) / (1.0 + 1e-6 * self.rate_ppm)
+    def arduino_to_laser(self, arduino_time: np.ndarray) -> np.ndarray:
+        return (arduino_time + self.offset_s
+                + 1e-6 * self.rate_ppm * (arduino_time - self.reference_time_s))
+
+    @property
+    def arduino_clock_ppm(self) -> float:
+        """How fast the Arduino's clock runs against the laser's (a quartz) [ppm]."""
+        return 1e6 * (1.0 / (1.0 + 1e-6 * self.rate_ppm) - 1.0)
 
     def as_dict(self) -> dict[str, object]:
-        return {"offset_s": self.offset_s, "offset_stderr_s": self.offset_stderr_s,
-                "rate_ppm": self.rate_ppm, "rate_stderr_ppm": self.rate_stderr_ppm,
-                "edges": self.edges, "method": self.method,
+        return {"reference_time_s": self.reference_time_s, "offset_s": self.offset_s,
+                "offset_stderr_s": self.offset_stderr_s, "rate_ppm": self.rate_ppm,
+                "rate_stderr_ppm": self.rate_stderr_ppm, "edges": self.edges,
+                "method": self.method, "closing_lag_s": self.closing_lag_s,
+                "closing_lag_stderr_s": self.closing_lag_stderr_s,
                 "ambiguous_period_s": self.ambiguous_period_s}
 
 
@@ -86,11 +114,13 @@ def _peak(values: np.ndarray) -> float:
 
 def _local_offset(steps: np.ndarray, rate: float, edges: np.ndarray, signs: np.ndarray,
                   around: float, span: float, rng: np.random.Generator) -> tuple[float, float]:
-    """Offset near `around` (±span) from these edges, and its bootstrap standard error."""
+    """Offset near `around` (±span) from these edges, and its bootstrap standard error. The
+    detector is read between its samples (linear interpolation), so edges keep their
+    fractional position on the laser grid."""
     lags = np.arange(math.floor((around - span) * rate), math.ceil((around + span) * rate) + 1)
-    positions = np.round(edges * rate).astype(np.int64)[:, None] + lags[None, :]
-    valid = (positions >= 0) & (positions < len(steps))
-    profile = np.where(valid, steps[np.clip(positions, 0, len(steps) - 1)], 0.0)
+    positions = (edges * rate + DETECTOR_CENTRE)[:, None] + lags[None, :]
+    inside = (positions >= 0) & (positions <= len(steps) - 1)
+    profile = np.where(inside, np.interp(positions, np.arange(len(steps)), steps), 0.0)
     profile *= signs[:, None]
     best = lags[0] + _peak(profile.sum(axis=0))
     boot = []
@@ -160,30 +190,44 @@ def _alias_z(steps: np.ndarray, rate: float, edges: np.ndarray, signs: np.ndarra
     return float(np.sum(difference)) / spread if spread > 0 else 0.0
 
 
+def _rate_line(centres: np.ndarray, offsets: np.ndarray, errors: np.ndarray
+               ) -> tuple[float, float, float, float, float]:
+    """(reference time, offset there, slope, their standard errors) of a weighted line
+    through the blocks' offsets, about the blocks' weighted centre; one block gives no
+    slope."""
+    weights = 1.0 / errors**2
+    reference = float(np.sum(weights * centres) / np.sum(weights))
+    offset = float(np.sum(weights * offsets) / np.sum(weights))
+    offset_error = float(1.0 / math.sqrt(np.sum(weights)))
+    if len(centres) < 2:
+        return reference, offset, 0.0, offset_error, 0.0
+    moment = float(np.sum(weights * (centres - reference) ** 2))
+    slope = float(np.sum(weights * (centres - reference) * (offsets - offset))) / moment
+    return reference, offset, slope, offset_error, 1.0 / math.sqrt(moment)
+
+
 def align(edge_times: np.ndarray, edge_levels: np.ndarray, displacement: np.ndarray,
           laser_rate: float, max_offset_s: float, seed: int = 0,
           coupling: tuple[np.ndarray, np.ndarray] | None = None,
-          support: tuple[float, float] = (0.0, 0.0),
-          electrical_delay_s: float = 3e-3) -> Alignment:
+          support: tuple[float, float] = (0.0, 0.0)) -> Alignment:
     """Offset and rate of the laser clock against the Arduino's, from the switching edges
     (Arduino time; the first entry is the level at the start) and the laser's displacement
     samples (index / laser_rate = laser time). `coupling`: (Arduino times, the support
     acceleration the pendulums' reaction causes), to choose between offsets a forcing period
     apart when the switching is periodic; `support`: (k/ΣM [1/s²], c/ΣM [1/s]) of the
-    support, to turn the laser's motion into the acceleration acting on it;
-    `electrical_delay_s`: the circuit's L/R. At a closing the pull builds up over about that
-    time while at an opening it stops at once, so the estimate can be late by up to half of
-    it: half of it is added in quadrature to the offset's standard error."""
+    support, to turn the laser's motion into the acceleration acting on it."""
     edges, levels = edge_times[1:], edge_levels[1:]
     on = edges[levels == 1]
+    opening = levels == 0
     signs = np.where(levels == 1, 1.0, -1.0)
-    if len(edges) < 8:
-        raise ValueError(f"only {len(edges)} relay openings in the Arduino capture: too few "
-                         "to align the laser capture on them")
+    if opening.sum() < MIN_OPENINGS:
+        raise ValueError(f"only {int(opening.sum())} relay openings in the Arduino capture: "
+                         f"too few (at least {MIN_OPENINGS}) to align the laser capture on "
+                         "them")
     rng = np.random.default_rng(seed)
     acceleration = acceleration_of(displacement, laser_rate)
     steps = step_response(acceleration, laser_rate)
-    # Coarse: all lags at once, the edges as signed impulses on the laser grid.
+    # Coarse: all lags at once, every edge as a signed impulse on the laser grid.
     shift = math.ceil(max_offset_s * laser_rate)
     positions = np.round(edges * laser_rate).astype(np.int64)
     first = int(positions.min())
@@ -193,26 +237,38 @@ def align(edge_times: np.ndarray, edge_levels: np.ndarray, displacement: np.ndar
     lags = correlation_lags(len(steps), len(impulses), mode="full") - first
     allowed = np.abs(lags) <= shift
     coarse = lags[allowed][np.argmax(score[allowed])] / laser_rate
-    # Fine: per block, then a line through the blocks (the clocks' rate difference).
-    blocks = np.array_split(np.arange(len(edges)), min(BLOCKS, max(1, len(edges) // 8)))
+    # Fine: the openings per block, then a line through the blocks (the rate difference).
+    # Only openings the laser saw, with the search span around them, count: one outside
+    # would add nothing to its block's offset yet move the block's centre.
+    seen = ((edges + coarse - FINE_SPAN_S) * laser_rate >= 0) & (
+        (edges + coarse + FINE_SPAN_S) * laser_rate <= len(steps) - 1)
+    openings = edges[opening & seen]
+    if len(openings) < MIN_OPENINGS:
+        raise ValueError(f"only {len(openings)} relay openings fall inside the laser capture: "
+                         f"too few (at least {MIN_OPENINGS}) to align the captures on them")
+    blocks = np.array_split(np.arange(len(openings)),
+                            min(BLOCKS, max(1, len(openings) // MIN_OPENINGS)))
     centres, offsets, errors = [], [], []
     for block in blocks:
-        offset, error = _local_offset(steps, laser_rate, edges[block], signs[block], coarse,
-                                      0.25, rng)
-        centres.append(float(np.mean(edges[block])))
+        offset, error = _local_offset(steps, laser_rate, openings[block],
+                                      -np.ones(len(block)), coarse, FINE_SPAN_S, rng)
+        centres.append(float(np.mean(openings[block])))
         offsets.append(offset)
         errors.append(max(error, 0.25 / laser_rate))
-    centres_a, offsets_a, errors_a = map(np.array, (centres, offsets, errors))
-    if len(blocks) >= 2:
-        weights = 1.0 / errors_a**2
-        design = np.column_stack([np.ones(len(centres_a)), centres_a])
-        normal = design.T @ (design * weights[:, None])
-        solution = np.linalg.solve(normal, design.T @ (weights * offsets_a))
-        covariance = np.linalg.inv(normal)
-        offset0, slope = solution
-        offset_error, slope_error = np.sqrt(np.diag(covariance))
-    else:
-        offset0, slope, offset_error, slope_error = offsets_a[0], 0.0, errors_a[0], 0.0
+    reference, offset, slope, offset_error, slope_error = _rate_line(
+        *map(np.array, (centres, offsets, errors)))
+    offset0 = offset - slope * reference  # at Arduino time 0
+    # The closings' lag behind the openings, both on the fitted rate (reported, not used).
+    scale = 1.0 + slope
+    closing_lag, closing_error = math.nan, math.nan
+    closings = edges[~opening & seen]
+    if len(closings) >= MIN_OPENINGS:
+        at_close = _local_offset(steps, laser_rate, closings * scale,
+                                 np.ones(len(closings)), offset0, 0.05, rng)
+        at_open = _local_offset(steps, laser_rate, openings * scale,
+                                -np.ones(len(openings)), offset0, 0.05, rng)
+        closing_lag = at_close[0] - at_open[0]
+        closing_error = math.hypot(at_close[1], at_open[1])
     note = ""
     period = float(np.median(np.diff(on))) if len(on) > 2 else 0.0
     periodic = period > 0 and np.ptp(np.diff(on)) < 0.05 * period
@@ -227,14 +283,16 @@ def align(edge_times: np.ndarray, edge_levels: np.ndarray, displacement: np.ndar
         y = savgol_filter(filled, window, 2, delta=1.0 / laser_rate)
         ydot = savgol_filter(filled, window, 2, deriv=1, delta=1.0 / laser_rate)
         external = acceleration + support[0] * (y - np.mean(y)) + support[1] * ydot
-        offset0, note = _coupling_choice(float(offset0), 1e6 * float(slope), period,
-                                         max_offset_s, acceleration, external, laser_rate,
-                                         coupling)
-    offset_error = math.hypot(float(offset_error), 0.5 * electrical_delay_s)
-    return Alignment(float(offset0), float(offset_error), float(1e6 * slope),
-                     float(1e6 * slope_error), len(edges), ambiguous_period_s=(
-                         period if "AMBIGUOUS" in note else 0.0), method=
-                     "acceleration steps of the support at relay edges (step detector, "
-                     f"{len(blocks)} blocks, bootstrap over edges); its error includes half the "
-                     f"circuit's L/R ({1e3 * electrical_delay_s:.2g} ms) for the build-up of "
-                     "the pull at closings" + note)
+        chosen, note = _coupling_choice(offset0, 1e6 * slope, period, max_offset_s,
+                                        acceleration, external, laser_rate, coupling)
+        offset += chosen - offset0
+    return Alignment(
+        reference, offset, offset_error, 1e6 * slope, 1e6 * slope_error, len(openings),
+        closing_lag_s=closing_lag, closing_lag_stderr_s=closing_error,
+        ambiguous_period_s=period if "AMBIGUOUS" in note else 0.0,
+        method=f"the support's acceleration step down at {len(openings)} relay openings "
+        f"(step detector, {len(blocks)} blocks, bootstrap over edges), assuming the relay "
+        "stops conducting when commanded off"
+        + (f"; the closings' step comes {1e3 * closing_lag:.2f} ± {1e3 * closing_error:.2f} "
+           "ms later (the pull's build-up)" if math.isfinite(closing_lag) else "")
+        + note)

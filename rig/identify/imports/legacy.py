@@ -8,14 +8,17 @@ and turned into a session.
 - Displacement: digits → millimetres from the start of the measuring range (range from the
   instrument config or an option), minus the laser's zero (an option, else the median of the
   first second: the support at rest before a run). Sample times are index / measuring rate.
+- Time of the Arduino's lines: from their millisecond stamps and line numbers, on the
+  loop's steady pace (`pacing`).
 - Clock: the two captures start at unrelated moments; `alignment.align` finds the offset and
-  rate between them from the support's acceleration steps at relay edges. The session is put
+  rate between them from the support's acceleration steps at relay openings. The session is put
   on the laser's clock (a quartz; the Uno's ceramic resonator is off by up to ±0.5 %).
 - Waveform (optional): the generator's point file and point rate give the exact switching
   edges; they are aligned on the sampled switching signal and written as exact edges."""
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +29,7 @@ from scipy.signal import savgol_filter
 from drivers.encoder import AngleUnwrapper, LegacyLineDecoder
 from drivers.ild1700 import BinaryValueDecoder, digits_to_mm, flags_of
 from rig.identify.imports.alignment import Alignment, align
+from rig.identify.imports.pacing import paced_times
 from rig.identify.initial import rest_level
 from rig.identify.measured import Signal, switching_edges
 from rig.model import RigModel
@@ -60,13 +64,15 @@ class ImportReport:
     notes: dict[str, object] = field(default_factory=dict)
 
     def metadata(self) -> dict[str, str]:
-        return {f"import_{k}": repr(v) if not isinstance(v, str) else v
+        """The notes as session metadata: strings as they are, anything else as JSON."""
+        return {f"import_{k}": v if isinstance(v, str) else json.dumps(v)
                 for k, v in self.notes.items()}
 
 
 @dataclass
 class ArduinoCapture:
-    time: np.ndarray  # [s] the board's millis() clock
+    stamps: np.ndarray  # [s] the board's millis() clock, as printed
+    time: np.ndarray  # [s] the lines' times on that clock, finer than the stamps (`pacing`)
     counts: np.ndarray
     switching: np.ndarray
     dropped: int
@@ -79,8 +85,9 @@ def read_arduino_text(path: str | Path, switching_threshold: int = 512) -> Ardui
     if len(samples) < 10:
         raise ValueError(f"{path}: fewer than 10 good lines of the legacy sketch's format "
                          f"({decoder.lines_seen} lines seen)")
-    return ArduinoCapture(samples.device_time_s, samples.counts, samples.switching,
-                          samples.dropped)
+    return ArduinoCapture(samples.device_time_s,
+                          paced_times(samples.device_time_s, samples.sequence),
+                          samples.counts, samples.switching, samples.dropped)
 
 
 @dataclass
@@ -112,7 +119,7 @@ def _angle(capture: ArduinoCapture, time: np.ndarray, report: ImportReport) -> A
                                          resolution))
     report.notes["angle_rest_rad"] = rest
     report.notes["angle_rest_stderr_rad"] = rest_error
-    return AngleStream(time, capture.time.copy(), capture.counts.astype(np.int64), raw - rest,
+    return AngleStream(time, capture.stamps.copy(), capture.counts.astype(np.int64), raw - rest,
                        LEGACY_COUNTS_PER_REV)
 
 
@@ -212,19 +219,36 @@ def import_legacy(
     max_offset_s: float = 30.0,
     switching_threshold: int = 512,
     model: RigModel | None = None,
+    arduino_clock_ppm: float | None = None,
 ) -> tuple[SessionData, ImportReport, Alignment | None]:
     """A session from legacy captures (either alone, or both, aligned). `model`: the rig's,
-    for the pendulums' reaction that settles a periodic switching's ambiguity."""
+    for the pendulums' reaction that settles a periodic switching's ambiguity.
+    `arduino_clock_ppm`: how fast the board's clock runs [ppm], for an Arduino capture
+    alone (with the laser capture the alignment measures it; the import reports it as
+    `arduino_clock_ppm`, for the board's other captures)."""
     if arduino is None and laser is None:
         raise ValueError("give the Arduino text, the laser bytes, or both")
+    if waveform is not None and arduino is None:
+        raise ValueError("the waveform is placed on the Arduino's switching signal: give the "
+                         "Arduino capture with it")
+    if arduino_clock_ppm is not None and (arduino is None or laser is not None):
+        raise ValueError("the Arduino's clock rate applies to an Arduino capture alone; with "
+                         "the laser capture the alignment measures it")
     report = ImportReport()
     arduino_capture = read_arduino_text(arduino, switching_threshold) if arduino else None
     laser_capture = read_laser_bytes(laser, laser_settings) if laser else None
     alignment = None
     angle_time = laser_time = None
     if arduino_capture is not None:
-        angle_time = arduino_capture.time.astype(float)  # the board's millis() clock
+        angle_time = arduino_capture.time.copy()  # the board's clock
         report.notes["arduino_lines_dropped"] = arduino_capture.dropped
+        if arduino_clock_ppm is not None:
+            angle_time /= 1.0 + 1e-6 * arduino_clock_ppm
+            report.notes["arduino_clock_ppm"] = f"{arduino_clock_ppm:g} (given)"
+        elif laser is None:
+            report.notes["arduino_clock_ppm"] = (
+                "0 (assumed: the board's resonator can be off by up to ±0.5 %, which scales "
+                "every time and rate; measure it on a capture with the laser)")
     if laser_capture is not None:
         laser_time = laser_capture.index / laser_settings.rate_hz
         report.notes["laser_values_dropped"] = laser_capture.dropped
@@ -244,17 +268,17 @@ def import_legacy(
             rest, _ = rest_level(Signal("angle", angle_time, rough, resolution / math.sqrt(12),
                                         resolution))
             coupling = (angle_time, pendulum_reaction(model, angle_time, rough - rest))
-        support, delay = (0.0, 0.0), 3e-3
+        support = (0.0, 0.0)
         if model is not None:
             total = model.core_vector[core.SUM_M]
             support = (model.values["spring.stiffness"] / total,
                        model.values["viscous_y.c"] / total)
-            delay = (model.values["solenoid.l0"] / model.values["circuit.resistance"])
         alignment = align(edge_t, edge_l, grid, laser_settings.rate_hz, max_offset_s,
-                          coupling=coupling, support=support, electrical_delay_s=delay)
+                          coupling=coupling, support=support)
         report.notes["alignment"] = alignment.as_dict()
-        # Onto the laser's clock: an Arduino time e happens at laser time e·(1 + ρ) + δ.
-        angle_time = angle_time * (1 + 1e-6 * alignment.rate_ppm) + alignment.offset_s
+        report.notes["arduino_clock_ppm"] = alignment.arduino_clock_ppm
+        report.notes["arduino_clock_stderr_ppm"] = alignment.rate_stderr_ppm
+        angle_time = alignment.arduino_to_laser(angle_time)
     start = min(t[0] for t in (angle_time, laser_time) if t is not None)
     data = SessionData(metadata={"source": "legacy import"})
     if arduino_capture is not None:

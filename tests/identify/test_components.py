@@ -1,0 +1,133 @@
+"""The pieces under the loop: the solver's covariance, the relay terms, edge snapping, the
+superset model's equivalence with the model built through the term interface."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rig.identify import LIBRARY, Instruments, identify, record
+from rig.identify.evaluation import Point
+from rig.identify.loop import final_model
+from rig.identify.measured import lattice_edges, switching_edges
+from rig.identify.solver import Blocks, Bounds, covariance, levenberg_marquardt
+from rig.waveforms import square
+from tests.identify.sessions import (
+    FREE_DECAY_START,
+    config_with,
+    free_decay_initial,
+    free_decay_truth,
+)
+
+
+def test_least_squares_with_nuisance_blocks_matches_ordinary_least_squares() -> None:
+    """A linear model: 2 global parameters, 2 nuisance per window. The Schur-complement
+    solution and its white covariance equal the dense OLS ones."""
+    rng = np.random.default_rng(5)
+    windows, rows = 6, 40
+    a = [rng.normal(size=(rows, 2)) for _ in range(windows)]
+    b = [rng.normal(size=(rows, 2)) for _ in range(windows)]
+    truth = np.array([1.5, -0.7])
+    nuisance = rng.normal(size=(windows, 2))
+    y = [a[k] @ truth + b[k] @ nuisance[k] + rng.normal(0, 0.1, rows) for k in range(windows)]
+
+    def evaluate(x, states):
+        return [a[k] @ x + b[k] @ states[k] - y[k] for k in range(windows)]
+
+    def linearise(x, states, r):
+        return Blocks(list(r), a, b, [[(0, rows)] for _ in range(windows)])
+
+    bounds = Bounds(np.full(2, -10.0), np.full(2, 10.0), np.zeros(2, bool))
+    result = levenberg_marquardt(evaluate, linearise, np.zeros(2), np.zeros((windows, 2)),
+                                 bounds)
+    dense = np.zeros((windows * rows, 2 + 2 * windows))
+    for k in range(windows):
+        dense[k * rows:(k + 1) * rows, :2] = a[k]
+        dense[k * rows:(k + 1) * rows, 2 + 2 * k: 4 + 2 * k] = b[k]
+    solution, *_ = np.linalg.lstsq(dense, np.concatenate(y), rcond=None)
+    assert np.allclose(result.x, solution[:2], atol=1e-8)
+    dof = windows * rows - dense.shape[1]
+    residual = np.concatenate(y) - dense @ solution
+    ols = (residual @ residual / dof) * np.linalg.inv(dense.T @ dense)[:2, :2]
+    cov = covariance(result.blocks, [2], dof)
+    assert np.allclose(cov.naive, ols, rtol=1e-6)
+    # For white residuals the sandwich agrees with it to sampling accuracy.
+    assert np.allclose(np.sqrt(np.diag(cov.matrix)), np.sqrt(np.diag(ols)), rtol=0.35)
+
+
+def test_relay_terms_move_the_edges() -> None:
+    times = np.array([0.0, 0.1, 0.15, 0.30, 0.301])
+    levels = np.array([0, 1, 0, 1, 0])
+    delay = LIBRARY["relay_turn_on_delay"].term
+    moved_t, moved_l = delay.transform(times, levels, np.array([0.004]))
+    # Each closing 4 ms late; the 1 ms conduction at 0.300 never happens.
+    assert np.allclose(moved_t, [0.0, 0.104, 0.15])
+    assert list(moved_l) == [0, 1, 0]
+    zero_cross = LIBRARY["relay_zero_cross_on"].term
+    moved_t, _ = zero_cross.transform(times[:3], levels[:3], np.array([50.0, 0.3]))
+    psi = 2 * np.pi * 50 * moved_t[1] + 0.3
+    assert abs(np.sin(psi)) < 1e-9 and 0.1 <= moved_t[1] < 0.11
+    late_off = LIBRARY["relay_off_at_current_zero"].term
+    moved_t, _ = late_off.transform(times[:3], levels[:3], np.array([0.5, 50.0, 0.3]))
+    assert 0.15 <= moved_t[2] < 0.16
+    assert abs(np.sin(2 * np.pi * 50 * moved_t[2] + 0.3 - 0.5)) < 1e-9
+
+
+def _sampled(wave, duration: float, rate: float, jitter: float, seed: int):
+    """A 0/1 command read at `rate` with the reading instants scattered by `jitter` [s]."""
+    exact, levels = wave.edges(duration)
+    sampled = np.arange(0.0, duration, 1 / rate)
+    rng = np.random.default_rng(seed)
+    instants = np.clip(sampled + rng.normal(0, jitter, len(sampled)), 0.0, duration)
+    read = levels[np.searchsorted(exact, instants, side="right") - 1]
+    return exact, levels, sampled, read
+
+
+def test_sampled_edges_snap_to_the_generator_lattice() -> None:
+    exact, levels, sampled, read = _sampled(square(3.0, points_per_period=20), 20.0, 370.0,
+                                            1e-4, seed=2)
+    midpoints, _ = switching_edges(sampled, read)
+    snapped, snapped_levels, how, timing = lattice_edges(sampled, read)
+    assert "snapped" in how and timing is not None
+    assert np.array_equal(snapped_levels, levels[: len(snapped_levels)])
+    midpoint_error = np.max(np.abs(midpoints[1:] - exact[1:]))
+    assert midpoint_error > 1e-3  # up to half a sample, 1.35 ms
+    assert np.max(np.abs(snapped[1:] - exact[1:])) < midpoint_error / 4
+
+
+def test_the_lattice_uncertainty_is_what_its_error_is() -> None:
+    """Random intervals on a 137 points/s lattice read at 1 kHz with 0.1 ms jitter: the
+    edges come out to tens of µs (a mains period is 20 ms), and the reported standard
+    error of the lattice's origin matches the error it makes over many sessions."""
+    from rig.waveforms import random_intervals
+
+    wave = random_intervals(0.05, 0.08, 1100, 137.0, seed=51)
+    z, errors = [], []
+    for seed in range(30):
+        exact, _, sampled, read = _sampled(wave, 8.0, 1000.0, 1e-4, seed)
+        snapped, _, _, timing = lattice_edges(sampled, read, 137.0)
+        assert timing is not None and len(snapped) == len(exact)
+        errors.append(np.max(np.abs(snapped[1:] - exact[1:])))
+        z.append((snapped[1] - exact[1]) / np.sqrt(timing.covariance[0, 0]))
+    assert np.median(errors) < 6e-5
+    assert 0.6 < np.sqrt(np.mean(np.square(z))) < 1.5
+
+
+def test_the_model_built_through_the_term_interface_predicts_like_the_superset() -> None:
+    truth = LIBRARY["drag_theta"].apply(free_decay_truth(config_with()),
+                                        {"coefficient": 3e-7})
+    data = record(truth, None, 12.0, Instruments(displacement=False),
+                  initial=free_decay_initial(truth), seed=41)
+    result = identify([("decay", data)], "free-decay", config_with(friction=FREE_DECAY_START))
+    added = [e.effect.name for e in result.after.effects]
+    assert added, "an effect should have been added"
+    built = final_model(result.study, result.after)
+    assert [t.name for t in built.terms][-len(added):] == added
+    assert all(t.name in {x.name for x in built.terms} for t in result.study.setup.model.terms)
+    superset = result.after.fit.point
+    ev = result.study.evaluator
+    which = result.study.fit_windows
+    expected = ev.residuals(superset, which)
+    actual = ev.residuals(Point(built, superset.offsets, superset.states), which)
+    assert expected is not None and actual is not None
+    assert max(float(np.max(np.abs(e - a))) for e, a in zip(expected, actual,
+                                                             strict=True)) < 1e-6

@@ -1,0 +1,52 @@
+"""Driven sessions (the coupled rig under random relay switching, two supply voltages): the
+solenoid's and the circuit's effects the fit is not told about are found.
+
+Why two voltages: the motion sees the solenoid through the pull averaged over each relay
+closing. One voltage gives one pull per closing length, which the force scale (solenoid.a)
+and the mains phase absorb whatever the circuit did; effects that grow differently with the
+voltage than the pull's V² (an on-state drop, saturation) are told apart only across
+voltages (the thesis drove at 14, 18 and 22 V)."""
+
+from __future__ import annotations
+
+import pytest
+
+from rig.identify import LIBRARY, IdentifySettings, identify
+from tests.identify.sessions import (
+    DRIVEN_TRUTH,
+    assert_explained,
+    assert_within,
+    driven_sessions,
+    driven_start,
+    driven_truth,
+    noise_rms,
+    outcome,
+)
+
+DURATION = 8.0
+VOLTS = (5.0, 7.0)
+
+
+@pytest.mark.parametrize(("effect", "values", "category"), [
+    ("ssr_voltage_drop", {"voltage": 1.1}, "circuit"),
+    ("magnetic_saturation", {"saturation": 0.0045}, "solenoid"),
+    ("relay_turn_on_delay", {"delay": 0.0017}, "relay"),
+])
+def test_driven_effect_is_found(tmp_path, effect: str, values: dict[str, float],
+                                category: str) -> None:
+    truth = LIBRARY[effect].apply(driven_truth(), values)
+    sessions = driven_sessions(truth, VOLTS, DURATION, tmp_path, seed=51)
+    settings = IdentifySettings(holdout="interleaved")
+    result = outcome(identify([(name, data) for name, data, _ in sessions], "driven",
+                              driven_start(), settings))
+    assert result.added == [effect]
+    assert result.document["effects_added"][0]["category"] == category
+    heldout = result.heldout_intervals()
+    noise = max(noise_rms(truth.with_values({"supply.voltage": v}), data, "displacement",
+                          DURATION, switching=wave, flick=5.0, within=heldout)
+                for v, (_, data, wave) in zip(VOLTS, sessions, strict=True))
+    assert_explained(result.error("before", "heldout", "displacement_rms_m"),
+                     result.error("after", "heldout", "displacement_rms_m"), noise)
+    assert_within(result, {"solenoid.a": DRIVEN_TRUTH["solenoid.a"],
+                           **{f"{LIBRARY[effect].term.name}.{k}": v
+                              for k, v in values.items()}})

@@ -1,0 +1,118 @@
+"""The streams of a real session share one clock to better than 0.5 ms, measured against the
+twins' ground truth with the faults the issue names: the encoder board's resonator 0.4 % fast,
+the laser's crystal 300 ppm slow, and both behind USB-serial chips that hold bytes until a
+62-byte packet is full or their 16 ms latency timer runs out."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rig.recording import read_session
+from rig.session.alignment import AlignmentError, twin_alignment
+from rig.session.config import load_session_config
+from rig.session_data import AngleStream, DisplacementStream, SessionData
+from tests.session.session_helpers import (
+    COMMAND_TABLE,
+    ENCODER_ZERO_12BIT,
+    WAVEFORMS,
+    run_on_twins,
+    session_toml,
+)
+
+TARGET_MS = 0.5
+SPEED = 1.0  # real time: faster twins would multiply the host's jitter on the session clock
+ENCODER_PPM, LASER_PPM = 4000.0, -300.0
+
+
+def _usb_latency(device: str) -> str:
+    return f"""
+[[faults]]
+kind = "usb_latency"
+device = "{device}"
+at_s = 0.0
+latency_timer_s = 0.016
+packet_bytes = 62
+"""
+
+
+def test_encoder_and_laser_are_aligned_within_half_a_millisecond(tmp_path: Path) -> None:
+    (tmp_path / "twins.toml").write_text(
+        f"""
+seed = 5
+speed = {SPEED}
+[encoder]
+protocol = "rigenc-v1"
+magnet_zero_counts = {ENCODER_ZERO_12BIT}
+clock_error_ppm = {ENCODER_PPM}
+[laser]
+rest_distance_mm = 40.3
+boot_s = 0.3
+clock_error_ppm = {LASER_PPM}
+[awg]
+command_table = "{COMMAND_TABLE}"
+{_usb_latency("encoder")}{_usb_latency("laser")}
+"""
+    )
+    session = session_toml(tmp_path, waveform=WAVEFORMS["periodic"], duration_s=10.0)
+    (tmp_path / "session.toml").write_text(session.replace("lead_in_s = 0.5", "lead_in_s = 2.0"))
+    run = run_on_twins(load_session_config(tmp_path / "session.toml"))
+    assert run.result.completed and not run.result.faults, run.result.faults
+    truth = run.twins.truth()
+    this_boot = truth.encoder["t_sample"] >= truth.encoder_boots[-1]
+    encoder_truth = {name: values[this_boot] for name, values in truth.encoder.items()}
+    session_clock, plant_clock = run.runner.clock, run.twins.clock
+    assert session_clock is not None
+
+    def session_ns(plant_s: np.ndarray) -> np.ndarray:
+        return session_clock.from_monotonic(plant_clock.monotonic_ns_of(plant_s))
+
+    data = read_session(run.result.path)
+    output_on = next(event.time for event in data.events if event.kind == "output_on")
+    # With the output on (the lead-in warms the online fit up): the recorded times.
+    alignment = twin_alignment(data, encoder_truth, truth.laser, session_ns, since_s=output_on)
+    assert alignment.compared > 20_000
+    assert alignment.max_ms < TARGET_MS, alignment.summary()
+    # Each stream on its own is placed well too: the known delays from a sample to its last
+    # byte (0.29 ms for the encoder's frames, 0.57 ms for the laser's values) are taken out,
+    # what remains is the host's own latency, a small fraction of a millisecond.
+    for stream in (alignment.encoder, alignment.laser):
+        assert abs(stream.median_ms) < TARGET_MS / 2, alignment.summary()
+        assert stream.p99_abs_ms < TARGET_MS, alignment.summary()
+    # The offline refit over the whole session (`rig info`, `read_session(clock="refit")`)
+    # takes the same delays out and meets the target too.
+    refit = twin_alignment(read_session(run.result.path, clock="refit"), encoder_truth,
+                           truth.laser, session_ns, since_s=output_on)
+    assert refit.max_ms < TARGET_MS, refit.summary()
+    # The faults were real: the raw receive times alone are off by milliseconds.
+    raw = twin_alignment(
+        _with_receive_times(run.result.path), encoder_truth, truth.laser, session_ns, output_on
+    )
+    assert raw.encoder.p99_abs_ms > 4 * TARGET_MS and raw.laser.p99_abs_ms > 4 * TARGET_MS
+
+
+def _with_receive_times(path: Path) -> SessionData:
+    """The recording with each sample at its (back-dated) receive time instead of its
+    synchronized time."""
+    from rig.recording.reader import load_recording, to_session_data
+
+    raw = load_recording(path)
+    for name in ("encoder", "laser"):
+        raw.streams[name]["sync_time_ns"] = raw.streams[name]["receive_time_ns"]
+    return to_session_data(raw)
+
+
+def test_a_recording_that_is_not_of_these_twins_is_refused() -> None:
+    time = np.arange(200) * 4e-4
+    data = SessionData(
+        angle=AngleStream(time, time, np.zeros(200, np.int64), np.zeros(200)),
+        displacement=DisplacementStream(
+            time, time, np.arange(200), np.zeros(200), np.zeros(200, np.int64)
+        ),
+    )
+    truth_encoder = {"device_time_s": time + 5.0, "t_sample": time}  # other device times
+    truth_laser = {"digits": np.arange(200), "sent": np.ones(200, bool), "t_sample": time}
+    with pytest.raises(AlignmentError, match="encoder samples"):
+        twin_alignment(data, truth_encoder, truth_laser, lambda t: np.round(t * 1e9))
