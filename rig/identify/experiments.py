@@ -33,7 +33,10 @@ DEFAULT_FREE = {
 PLAIN_FREE = ("gravity.g", "viscous_theta.c", "coulomb.sigma_theta")
 # Without mains the solution is smooth between friction events: longer steps are as exact.
 FREE_TOLERANCES = Tolerances(rtol=1e-8, atol=1e-9, max_step=0.01)
-DRIVEN_TOLERANCES = Tolerances()
+# Driven windows: rtol 1e-7 keeps the integrator's error (1e-8 m, 1e-7 rad over a window,
+# against DOP853) a hundredth of the laser's noise and of the finite-difference steps, at
+# three quarters of the cost of the simulator's default 1e-8.
+DRIVEN_TOLERANCES = Tolerances(rtol=1e-7, atol=1e-8, max_step=0.01)
 
 
 @dataclass(frozen=True)

@@ -6,9 +6,10 @@ Each round:
    noise floor (within `settled_floor_ratio`) has nothing left to explain: the loop stops.
    Whiteness alone does not stop it: a small real effect can hide in a residual that looks
    white but sits above the floor, and the tests below are what guard against adding noise;
-2. screen every physical candidate not yet in the model (`screening`); the significant ones,
-   most explanatory first, up to `refits_per_round`, are added through the term interface
-   and refitted with all the other free parameters;
+2. screen every physical candidate not yet in the model (`screening`); the significant ones
+   whose one-step estimate explains at least `min_heldout_gain` of the residual (less could
+   not be kept, step 3), most explanatory first, up to `refits_per_round`, are added
+   through the term interface and refitted with all the other free parameters;
 3. each refit is judged on the held-out windows (their initial states fitted, nothing else):
    the drop of the weighted squared error must be positive, and the old residual's
    projection on the change the effect makes there must be beyond chance (one-sided,
@@ -55,6 +56,7 @@ from rig.session_data import SessionData
 Progress = Callable[[str], None]
 STATE_ITERATIONS = 10  # per window; its few states converge fast from a local fit
 SHORT_HORIZON_S = 0.3  # [s] the first, short windows of a driven fit
+REPAIR_ITERATIONS = 10
 
 
 @dataclass
@@ -199,12 +201,13 @@ class Identifier:
         fit = self._repair_fit(self.fit(point, params, "the base model"))
         return self.stage(fit, [])
 
-    def _repair_fit(self, fit: FitResult, iterations: int | None = None) -> FitResult:
-        """Refit once more if some window had to be restarted after the fit."""
+    def _repair_fit(self, fit: FitResult) -> FitResult:
+        """Refit once more if some window had to be restarted after the fit: from a
+        converged fit with a few windows moved, a few iterations settle the rest."""
         point = repaired(self.study, fit.point, fit.which)
         if point is fit.point:
             return fit
-        return self.fit(point, fit.params, "after restarting poor windows", iterations)
+        return self.fit(point, fit.params, "after restarting poor windows", REPAIR_ITERATIONS)
 
     def _short_horizon(self, point: Point, params: ParameterVector) -> Point:
         """Continuation: fit on short windows first (prediction error over a short horizon,
@@ -255,7 +258,7 @@ class Identifier:
             # A trial only has to tell whether the effect helps; the one kept is polished.
             iterations = self.settings.trial_iterations
             fit = self.fit(point, params, f"with {candidate.effect.name}", iterations)
-            fit = self._repair_fit(fit, iterations)
+            fit = self._repair_fit(fit)
         except ValueError as error:
             return Trial(candidate, None, 0.0, 0.0, 1.0, math.inf, False,
                          f"refit failed: {error}")
@@ -285,13 +288,28 @@ class Identifier:
             f"{delta_bic:+.1f}")
         return Trial(candidate, new, mean, t_value, p_value, delta_bic, accepted, reason)
 
+    def worth_refitting(self, stage: Stage, candidate: Candidate) -> bool:
+        """Significant, and its one-step estimate explains at least `min_heldout_gain` of the
+        residual's sum of squares: an effect that explains less could not be kept, so its
+        refit (the loop's costliest step) is skipped, and the report says why."""
+        if not candidate.significant:
+            return False
+        needed = self.settings.min_heldout_gain * 2.0 * stage.fit.cost
+        if candidate.explained >= needed:
+            return True
+        candidate.note = (f"significant, but explains {candidate.explained:.3g} of the "
+                          f"residual's {2.0 * stage.fit.cost:.3g} at one step (below "
+                          f"min_heldout_gain): not refitted")
+        return False
+
     def round(self, stage: Stage, present: set[str]) -> tuple[Round, Stage | None]:
         start = time.perf_counter()
         settings = self.settings
         pool = tuple(e for e in self.study.candidates if e.name not in present)
         self.progress(f"screening {len(pool)} candidate effects")
         candidates, passes = screen(self.study, stage.fit, pool, settings.screen_alpha)
-        chosen = [c for c in candidates if c.significant][: settings.refits_per_round]
+        chosen = [c for c in candidates if self.worth_refitting(stage, c)][
+            : settings.refits_per_round]
         trials = [self.trial(stage, c) for c in chosen]
         if not any(t.accepted for t in trials) and not self.white(stage):
             generic = [e for e in self.study.generic if e.name not in present]
@@ -302,8 +320,8 @@ class Identifier:
                                          settings.generic_max_features) for e in generic]
                 passes += screen_.passes
                 candidates += found
-                best = max((c for c in found if c.significant), key=lambda c: c.explained,
-                           default=None)
+                best = max((c for c in found if self.worth_refitting(stage, c)),
+                           key=lambda c: c.explained, default=None)
                 if best is not None:
                     trials.append(self.trial(stage, best))
         kept = [t for t in trials if t.accepted]
