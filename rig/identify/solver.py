@@ -125,7 +125,7 @@ def levenberg_marquardt(
     states0: np.ndarray,
     bounds: Bounds,
     max_iterations: int = 40,
-    gain_tol: float = 1e-4,
+    gain_tol: float = 0.01,
     stall_gain: float = 1e-5,
     on_iteration: Callable[[int, float], None] | None = None,
 ) -> SolverResult:
@@ -136,6 +136,8 @@ def levenberg_marquardt(
     if residuals is None:
         raise ValueError("the model cannot be simulated at the starting values")
     blocks = linearise(x, states, residuals)
+    residual_count = sum(len(r) for r in residuals)
+    fitted = max(x.size + states.size, 1)
     lam, nu = 1e-3, 2.0
     converged, message, iteration = False, "maximum iterations reached", 0
     gains: list[float] = []
@@ -162,9 +164,11 @@ def levenberg_marquardt(
             lam *= max(1.0 / 3.0, 1.0 - (2.0 * min(rho, 1.0) - 1.0) ** 3)
             nu = 2.0
             # Converged when even the undamped (Gauss–Newton) step promises less than
-            # `gain_tol` of cost: with unit-variance residuals a cost gain g means the
-            # parameters are about √(2g) standard errors from the minimum.
-            if damped_step(blocks, 0.0)[2] <= gain_tol:
+            # `gain_tol` per fitted quantity, in units of the residual variance s²: a gain
+            # g·s² means the quantities are about √(2g) standard errors from the minimum
+            # (0.14 for 0.01), whatever the residuals' weights.
+            variance = 2.0 * new_cost / max(residual_count - fitted, 1)
+            if damped_step(blocks, 0.0)[2] <= gain_tol * variance * fitted:
                 converged, message = True, "the Gauss–Newton step gains nothing more"
                 break
         else:

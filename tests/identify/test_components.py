@@ -37,8 +37,9 @@ def test_least_squares_with_nuisance_blocks_matches_ordinary_least_squares() -> 
         return Blocks(list(r), a, b, [[(0, rows)] for _ in range(windows)])
 
     bounds = Bounds(np.full(2, -10.0), np.full(2, 10.0), np.zeros(2, bool))
+    # Converged to the exact minimum (the default stops within 0.14 σ of it).
     result = levenberg_marquardt(evaluate, linearise, np.zeros(2), np.zeros((windows, 2)),
-                                 bounds)
+                                 bounds, gain_tol=1e-12)
     dense = np.zeros((windows * rows, 2 + 2 * windows))
     for k in range(windows):
         dense[k * rows:(k + 1) * rows, :2] = a[k]
