@@ -161,10 +161,10 @@ class ArduinoTwin(SerialTwin):
         """True angles at, and 12-bit readings of, reads that latch at plant `latch_times`."""
         rate = self.config.aeat_sample_rate_hz
         internal = np.floor(latch_times * rate) / rate  # the AEAT's latest own sample
-        theta = self.plant.states_at(internal)[:, 2]
+        theta, sensed = self.plant.measured("theta", internal)
         noise = self._aeat_rng.normal(0.0, self.config.aeat_noise_lsb, len(theta))
         return theta, aeat_counts12(
-            theta, self.config.magnet_zero_counts, self.config.direction, noise
+            sensed, self.config.magnet_zero_counts, self.config.direction, noise
         )
 
     def _read_a3(self, sample_times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

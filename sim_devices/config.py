@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from rig.config.loading import StrictModel, load_toml_config
 from rig.waveforms import WaveformSpec
@@ -38,6 +38,13 @@ class PlantConfig(StrictModel):
         description="(y [m], ẏ [m/s], θ [rad], θ̇ [rad/s], i [A]) at t = 0; none: hanging at rest",
     )
     flicks: tuple[Flick, ...] = Field((), description="scripted flicks")
+    effects: tuple[str, ...] = Field(
+        (),
+        description="effects of the identification library added to the simulated rig, as"
+        " NAME[:param=value,...] (rig/identify/README.md), e.g."
+        " magnetic_saturation:saturation=0.0045: dynamics and relay effects act on the plant,"
+        " sensor effects on what the encoder and laser measure",
+    )
     lead_s: float = Field(
         0.004,
         gt=0,
@@ -56,6 +63,15 @@ class PlantConfig(StrictModel):
     truth_keep_s: float = Field(
         60.0, gt=0, description="ground truth kept for tests, the most recent [plant s]"
     )
+
+    @field_validator("effects")
+    @classmethod
+    def _known_effects(cls, specs: tuple[str, ...]) -> tuple[str, ...]:
+        from rig.identify.effects import parse_effect_spec  # the library loads the model
+
+        for spec in specs:
+            parse_effect_spec(spec)  # its ValueError names the effect and the parameter
+        return specs
 
 
 class EncoderTwinConfig(StrictModel):

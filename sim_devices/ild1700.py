@@ -356,8 +356,8 @@ class Ild1700Twin(SerialTwin):
         self._next_index = last + 1
         sensor_times = self._rate_origin + index / rate
         times = self._clock.plant_time(sensor_times)
-        y = self.plant.states_at(times)[:, 0]
-        digits = self._digits(times, y, with_zero=True)
+        y, sensed = self.plant.measured("y", times)
+        digits = self._digits(times, sensed, with_zero=True)
         divider = output_divider(rate, self.link.baud, self.settings.ascii_output)
         send_at = times + 1.0 / rate  # a value leaves one cycle after its exposure
         sent = (

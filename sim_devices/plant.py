@@ -21,6 +21,7 @@ import threading
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from rig.model import RigModel, Simulation
 from rig.model.simulation import SwitchingInput
@@ -29,6 +30,11 @@ from sim_devices.config import PlantConfig
 
 # How far back the relay terms see the commanded edges; delays they add must stay below it.
 RELAY_TERM_LOOKBACK_S = 0.1
+# How much of the true signal either side of the samples the sensor terms see (their time
+# shifts, the library's latencies, are within ±0.05 s).
+SENSOR_TERM_MARGIN_S = 0.06
+# The state each instrument's signal is.
+SIGNAL_COLUMNS = {"y": 0, "theta": 2}
 
 
 @dataclass(frozen=True)
@@ -274,6 +280,28 @@ class Plant:
                 + h11[:, 0] * self._dt * b[:, velocity_index]
             )
         return out
+
+    def measured(self, signal: str, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The true `signal` ("y" [m] or "theta" [rad]) at plant `times`, and what an instrument
+        reports for it there: the model's sensor terms applied to the true signal on the
+        plant's grid around the samples (so a latency term sees the motion either side),
+        then interpolated to `times`. With sensor terms the plant computes
+        `SENSOR_TERM_MARGIN_S` further ahead, so a generator change takes effect that late."""
+        column = SIGNAL_COLUMNS[signal]
+        times = np.asarray(times, dtype=float)
+        true = self.states_at(times)[:, column]
+        terms = self.model.sensor_terms
+        if not terms or not len(times):
+            return true, true
+        with self._lock:
+            oldest = max(0, self._latest - self._capacity + 1)
+            first = max(math.floor((times.min() - SENSOR_TERM_MARGIN_S) / self._dt), oldest)
+            last = math.ceil((times.max() + SENSOR_TERM_MARGIN_S) / self._dt)
+            grid = np.arange(first, last + 1) * self._dt
+            values = self.states_at(grid)[:, column]
+        for term in terms:
+            values = term.measure(signal, grid, values, self.model.term_values(term))
+        return true, CubicSpline(grid, values)(times)
 
     def command_at(self, times: np.ndarray) -> np.ndarray:
         """The generator's output level (0/1) at plant `times`, computing ahead if needed."""

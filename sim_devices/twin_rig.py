@@ -17,7 +17,7 @@ from rig.config.rig import RigConfig, load_rig_config
 from rig.model import RigModel
 from sim_devices.arduino import ArduinoTwin
 from sim_devices.clock import PlantClock
-from sim_devices.config import Fault, TwinsConfig
+from sim_devices.config import Fault, PlantConfig, TwinsConfig
 from sim_devices.faults import FaultSchedule
 from sim_devices.ild1700 import Ild1700Twin
 from sim_devices.plant import Plant, PlantTruth
@@ -31,6 +31,20 @@ class TwinTruth:
     laser: dict[str, np.ndarray]  # per measurement: t_sample, y, digits, sent, device_time_s
     generator: GeneratorState
     encoder_boots: list[float]  # plant times the encoder sketch (re)started
+
+
+def plant_model(config: PlantConfig) -> RigModel:
+    """The simulated rig: its parameters, the supply override, then the added effects."""
+    from rig.identify.effects import parse_effect_spec  # the library is only needed here
+
+    rig = RigConfig() if config.rig_config is None else load_rig_config(config.rig_config)
+    model = RigModel.from_config(rig)
+    if config.supply_voltage_v is not None:
+        model = model.with_voltage(config.supply_voltage_v)
+    for spec in config.effects:
+        effect, values = parse_effect_spec(spec)
+        model = effect.apply(model, values)
+    return model
 
 
 class TwinError(RuntimeError):
@@ -51,15 +65,7 @@ class TwinRig:
         self.seed = config.seed if seed is None else seed
         self.clock = PlantClock(config.speed if speed is None else speed)
         plant_config = config.plant
-        rig = (
-            RigConfig()
-            if plant_config.rig_config is None
-            else load_rig_config(plant_config.rig_config)
-        )
-        model = RigModel.from_config(rig)
-        if plant_config.supply_voltage_v is not None:
-            model = model.with_voltage(plant_config.supply_voltage_v)
-        self.plant = Plant(model, plant_config, self.clock)
+        self.plant = Plant(plant_model(plant_config), plant_config, self.clock)
         self.faults = FaultSchedule(config.faults)
         self._own_dir = run_dir is None
         self.run_dir = Path(tempfile.mkdtemp(prefix="rig-twins-")) if run_dir is None else run_dir

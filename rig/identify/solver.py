@@ -161,7 +161,10 @@ def levenberg_marquardt(
                 converged, message = True, "the cost stopped falling"
                 break
             blocks = linearise(x, states, trial)  # type: ignore[arg-type]
-            lam *= max(1.0 / 3.0, 1.0 - (2.0 * min(rho, 1.0) - 1.0) ** 3)
+            # Nielsen's update, but down to a tenth per step: a rejected step costs one
+            # simulation pass, an accepted one a whole Jacobian, so reaching the
+            # Gauss–Newton regime in fewer accepted steps is what saves time.
+            lam *= max(0.1, 1.0 - (2.0 * min(rho, 1.0) - 1.0) ** 3)
             nu = 2.0
             # Converged when even the undamped (Gauss–Newton) step promises less than
             # `gain_tol` per fitted quantity, in units of the residual variance s²: a gain
