@@ -99,6 +99,27 @@ def _thermal_label(config: SessionConfig) -> str:
     return "twin" if simulated else "rig"
 
 
+def _supply_metadata(config: SessionConfig) -> dict[str, str]:
+    """The supply amplitude the session ran at (an identification over sessions at several
+    voltages needs it per session): the twins' plant's, or the rig config's (on the real rig
+    the experimenter sets the supply to it). On the twins also the effects their plant
+    carries, so a recording says what it was made with."""
+    from rig.model import RigModel
+
+    if config.uses_twins and config.twins_config is not None:
+        from sim_devices.twin_rig import plant_model
+
+        plant = config.twins_config.plant
+        return {"supply_voltage_v": repr(plant_model(plant).values["supply.voltage"]),
+                "effects_simulated": ", ".join(plant.effects) or "none"}
+    if config.rig_config is None:
+        return {}
+    from rig.config.rig import load_rig_config
+
+    model = RigModel.from_config(load_rig_config(config.rig_config))
+    return {"supply_voltage_v": repr(model.values["supply.voltage"])}
+
+
 class SessionRunner:
     def __init__(
         self,
@@ -637,6 +658,7 @@ class SessionRunner:
             "rig_config": str(config.rig_config or ""),
         }
         metadata.update({f"{name}_identity": text for name, text in identities.items()})
+        metadata.update(_supply_metadata(self.config))  # the config as given: "twin" ports
         # Taken out of the recorded times; a refit from the stored receive times needs them too.
         metadata.update({f"{name}_delay_s": f"{delay:.9g}" for name, delay in delays.items()})
         return metadata

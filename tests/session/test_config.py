@@ -107,7 +107,9 @@ def test_the_twins_laser_is_set_up_to_see_the_support_move(path: Path) -> None:
     config = load_session_config(path)
     sensor = config.twins_config.laser
     y_mm = _support_motion_mm(config)
-    assert np.ptp(y_mm) > 15.0  # the support really moves
+    # The support really moves (millimetres even at the 5 V of the identification sessions),
+    # so being in range says something.
+    assert np.ptp(y_mm) > 2.0
     from_start_of_range = sensor.rest_distance_mm + sensor.direction * y_mm
     from_start_of_range -= sensor.start_of_range_mm
     outside = (from_start_of_range < 0) | (from_start_of_range > sensor.measuring_range_mm)

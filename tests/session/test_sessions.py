@@ -63,6 +63,12 @@ def test_session_records_what_the_twins_sent(tmp_path: Path, kind: str) -> None:
     # Output-off follows the planned end within host latency (0.3 s of host time).
     assert config.duration_s <= off - on <= config.duration_s + 0.3 * config.speed
     assert data.metadata["operator"] == "pytest" and data.metadata["time_scale"] == "4"
+    # What an identification needs to know of the session: the supply the plant ran at.
+    from sim_devices.twin_rig import plant_model
+
+    plant_volts = plant_model(config.twins_config.plant).values["supply.voltage"]
+    assert float(data.metadata["supply_voltage_v"]) == plant_volts
+    assert data.metadata["effects_simulated"] == "none"
     assert b"kind" in read_attachment(result.path, "session.toml")
     assert data.truth is not None and len(data.truth["t"]) > 0
 
