@@ -58,8 +58,11 @@ def simulate_command(
         model = RigModel.from_config(rig_config)
         if voltage is not None:
             model = model.with_voltage(voltage)
-        if measured not in (None, *INSTRUMENTS):
-            raise ValueError(f"--measured must be one of {', '.join(INSTRUMENTS)}")
+        if measured is not None:
+            from rig.identify.measurement import INSTRUMENT_PRESETS
+
+            if measured not in INSTRUMENT_PRESETS:
+                raise ValueError(f"--measured must be one of {', '.join(INSTRUMENT_PRESETS)}")
         for spec in effect or []:
             from rig.identify.effects import parse_effect_spec
 
@@ -76,7 +79,7 @@ def simulate_command(
         else:
             from rig.identify import record
 
-            session = record(model, switching, duration, INSTRUMENTS[measured](),
+            session = record(model, switching, duration, INSTRUMENT_PRESETS[measured],
                              flick=flick, seed=seed)
         write_session(
             out / "session.mcap",
@@ -112,21 +115,6 @@ def simulate_command(
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
         console.print_json(json.dumps(summary))
         console.print(f"wrote {out}/simulation.npz, session.mcap, simulation.png, summary.json")
-
-
-def _legacy_instruments():
-    from rig.identify import Instruments
-
-    return Instruments()
-
-
-def _rigenc_instruments():
-    from rig.identify import Instruments
-
-    return Instruments(encoder_rate_hz=1000.0, timing_jitter_s=1e-5)
-
-
-INSTRUMENTS = {"legacy": _legacy_instruments, "rigenc": _rigenc_instruments}
 
 
 def register(app: typer.Typer) -> None:

@@ -24,11 +24,10 @@ import numpy as np
 from rig.identify.measured import Run
 from rig.identify.windows import Window
 from rig.model import RigModel, Tolerances
-from rig.model import integrator as kernel
+from rig.model.simulation import integrate_through_edges
 
 STATE_OF_SIGNAL = {"angle": 2, "displacement": 0}
 OFFSET_COLUMN = {"angle": 0, "displacement": 1}
-IMPACT_BUFFER = 4096  # impact times the integrator may record per window (not used here)
 _WORKERS = ThreadPoolExecutor(max_workers=os.cpu_count() or 1,
                               thread_name_prefix="rig-identify-window")
 T = TypeVar("T")
@@ -97,7 +96,7 @@ class Evaluator:
         """States at `times` (default: the window's samples) from `initial` at window.t0.
         The whole window runs in the integrator's edge loop (one call, no Python per relay
         edge: windows are short and many)."""
-        times = np.ascontiguousarray(window.times if times is None else times, dtype=float)
+        times = window.times if times is None else times
         t_end = window.t1 if t_end is None else t_end
         edge_times, edge_levels = edges
         first = max(int(np.searchsorted(edge_times, window.t0, side="right")) - 1, 0)
@@ -106,14 +105,8 @@ class Evaluator:
         levels = np.concatenate(([edge_levels[first]], edge_levels[inside])).astype(np.int64)
         state = np.array(initial, dtype=float)
         state[4] = 0.0  # windows start with the current at 0 (at a closing, or relay open)
-        terms, core, p = model.compiled_terms, model.core_vector, model.term_vector
-        modes = np.zeros(3, dtype=np.int64)
-        kernel.initial_modes(terms, core, p, window.t0, state, float(levels[0]), modes)
-        out = np.full((len(times), 5), np.nan)
-        kernel.integrate_edges(terms, core, p, state, modes, starts, levels, float(t_end),
-                               times, out, 1e-4, self.tolerances.rtol, self.tolerances.atol,
-                               self.tolerances.max_step, np.zeros(5, dtype=np.int64),
-                               np.zeros(IMPACT_BUFFER))
+        out, _, _ = integrate_through_edges(model, state, starts, levels, t_end, times,
+                                            self.tolerances)
         with self._lock:
             self.simulations += 1
         return out

@@ -19,7 +19,6 @@ its noise floor, and the commanded switching edges.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -92,11 +91,16 @@ class Run:
         return self.edge_times[1:][self.edge_levels[1:] == 1]
 
 
+def _changes(level: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(0/1 levels, index of the first sample of each new level)."""
+    level = (np.asarray(level) > 0).astype(np.int64)
+    return level, np.flatnonzero(np.diff(level) != 0) + 1
+
+
 def switching_edges(time: np.ndarray, level: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Edges of a sampled 0/1 signal: first entry the level at the first sample, then one per
     change, each at the midpoint of the two samples around it."""
-    level = (np.asarray(level) > 0).astype(np.int64)
-    change = np.flatnonzero(np.diff(level) != 0) + 1
+    level, change = _changes(level)
     times = np.concatenate(([time[0]], 0.5 * (time[change - 1] + time[change])))
     return times, np.concatenate(([level[0]], level[change]))
 
@@ -143,8 +147,7 @@ def lattice_edges(time: np.ndarray, level: np.ndarray, point_rate: float | None 
     if inliers.mean() < 0.9:
         return edge_times, edge_levels, ("midpoints of the samples around each change (no "
                                          "lattice fits)"), None
-    binary = (np.asarray(level) > 0).astype(np.int64)
-    change = np.flatnonzero(np.diff(binary) != 0) + 1
+    _, change = _changes(level)
     origin, fitted, cov = _bracketed_lattice(time[change - 1][inliers], time[change][inliers],
                                              steps[inliers], origin, fitted, sample_spacing)
     snapped = np.concatenate(([edge_times[0]], origin + fitted * steps))
@@ -161,45 +164,32 @@ def _bracketed_lattice(before: np.ndarray, after: np.ndarray, steps: np.ndarray,
     """Maximum-likelihood t0, Δ of edges t0 + n·Δ each lying between the sample times
     `before` and `after` whose true instants scatter with a fitted Gaussian spread, and
     their covariance."""
+    from scipy.differentiate import hessian
     from scipy.optimize import minimize
     from scipy.special import log_ndtr
 
     span = float(steps.max()) or 1.0
     floor = 0.01 * sample_spacing
 
-    def negative_log_likelihood(z: np.ndarray) -> float:
-        edge = origin + z[0] * sample_spacing + (spacing + z[1] * sample_spacing / span) * steps
-        sigma = floor + sample_spacing * math.exp(z[2])
-        return -float(np.sum(log_ndtr((edge - before) / sigma)
-                             + log_ndtr((after - edge) / sigma)))
+    def negative_log_likelihood(z: np.ndarray) -> np.ndarray:
+        # z[k] may carry trailing batch axes (scipy's Hessian evaluates many points at once).
+        z0, z1, z2 = (np.asarray(c)[..., None] for c in z)
+        edge = origin + z0 * sample_spacing + (spacing + z1 * sample_spacing / span) * steps
+        sigma = floor + sample_spacing * np.exp(z2)
+        return -np.sum(log_ndtr((edge - before) / sigma) + log_ndtr((after - edge) / sigma),
+                       axis=-1)
 
     start = np.array([0.0, 0.0, math.log(0.1)])
     simplex = np.vstack([start, start + np.diag([0.1, 0.1, 1.0])])  # tenths of a sample
-    best = minimize(negative_log_likelihood, start, method="Nelder-Mead",
+    best = minimize(lambda z: float(negative_log_likelihood(z)), start, method="Nelder-Mead",
                     options={"initial_simplex": simplex, "xatol": 1e-4, "fatol": 1e-7,
                              "maxiter": 4000})
     scale = np.diag([sample_spacing, sample_spacing / span, 1.0])
-    cov_z = np.linalg.pinv(_hessian(negative_log_likelihood, best.x, 0.02))
+    curvature = hessian(negative_log_likelihood, best.x, initial_step=0.02).ddf
+    cov_z = np.linalg.pinv(0.5 * (curvature + curvature.T))
     cov = (scale @ cov_z @ scale)[:2, :2]
     return (origin + best.x[0] * sample_spacing,
             spacing + best.x[1] * sample_spacing / span, cov)
-
-
-def _hessian(function: Callable[[np.ndarray], float], x: np.ndarray, step: float
-             ) -> np.ndarray:
-    """Central-difference Hessian of a smooth scalar function."""
-    n = len(x)
-    out = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i, n):
-            total = 0.0
-            for si, sj, sign in ((1, 1, 1), (1, -1, -1), (-1, 1, -1), (-1, -1, 1)):
-                moved = x.copy()
-                moved[i] += si * step
-                moved[j] += sj * step
-                total += sign * function(moved)
-            out[i, j] = out[j, i] = total / (4 * step * step)
-    return out
 
 
 def fourth_difference_noise(values: np.ndarray) -> float:

@@ -34,6 +34,15 @@ class Instruments:
     displacement: bool = True
 
 
+# The rig's two encoder read-outs as `rig simulate --measured` names them: the thesis sketch
+# (370 lines/s, stamps scattered by 0.1 ms) and the rigenc-v1 firmware's timing (1 kHz,
+# micros() stamped at the read: microseconds), both kept at the sketch's 10 bits.
+INSTRUMENT_PRESETS = {
+    "legacy": Instruments(),
+    "rigenc": Instruments(encoder_rate_hz=1000.0, timing_jitter_s=1e-5),
+}
+
+
 def quantised_angle(theta: np.ndarray, counts_per_rev: int, zero: float) -> tuple[np.ndarray,
                                                                                   np.ndarray]:
     """(counts, unwrapped angle) as the encoder reports `theta` [rad]: the count is the

@@ -191,17 +191,52 @@ def simulate(
         edge_times, edge_levels = np.array([0.0]), np.array([0])
     else:
         edge_times, edge_levels = conduction_edges(model, switching, duration)
-    tol = tolerances or Tolerances()
     state = np.array(model.rest_state() if initial is None else initial, dtype=float)
     state[3] += flick
+    samples, stats, impacts = integrate_through_edges(
+        model, state, edge_times, edge_levels, duration, sample_times, tolerances,
+        impact_capacity=max(4096, int(duration * 200)))
+    relay = edge_levels[np.searchsorted(edge_times, sample_times, side="right") - 1]
+    return SimulationResult(
+        sample_times,
+        *samples.T,
+        relay.astype(np.uint8),
+        edge_times,
+        edge_levels,
+        impacts,
+        {
+            name: int(stats[i])
+            for i, name in enumerate(("steps", "rejected", "events", "impacts", "rhs_evaluations"))
+        },
+    )
+
+
+def integrate_through_edges(
+    model: RigModel,
+    state: np.ndarray,
+    edge_times: np.ndarray,
+    edge_levels: np.ndarray,
+    t_end: float,
+    sample_times: np.ndarray,
+    tolerances: Tolerances | None = None,
+    impact_capacity: int = 4096,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """States at `sample_times` (rows y, ẏ, θ, θ̇, i) integrated from `state` at
+    edge_times[0] to `t_end` through the relay edges (level after each edge in
+    `edge_levels`), in one call of the integrator's edge loop; the solver's counters and the
+    impact times. The current starts at 0 when the relay starts open."""
+    tol = tolerances or Tolerances()
+    state = np.array(state, dtype=float)
     if not edge_levels[0]:
         state[4] = 0.0
     modes = np.zeros(3, dtype=np.int64)
     terms, core, p = model.compiled_terms, model.core_vector, model.term_vector
-    kernel.initial_modes(terms, core, p, 0.0, state, float(edge_levels[0]), modes)
+    kernel.initial_modes(terms, core, p, float(edge_times[0]), state, float(edge_levels[0]),
+                         modes)
+    sample_times = np.ascontiguousarray(sample_times, dtype=float)
     samples = np.full((len(sample_times), 5), np.nan)
     stats = np.zeros(5, dtype=np.int64)
-    impact_buffer = np.zeros(max(4096, int(duration * 200)))
+    impact_buffer = np.zeros(impact_capacity)
     kernel.integrate_edges(
         terms,
         core,
@@ -210,7 +245,7 @@ def simulate(
         modes,
         np.ascontiguousarray(edge_times, dtype=float),
         np.ascontiguousarray(edge_levels, dtype=np.int64),
-        float(duration),
+        float(t_end),
         sample_times,
         samples,
         1e-4,
@@ -221,18 +256,6 @@ def simulate(
         impact_buffer,
     )
     n_impacts = int(stats[kernel.STAT_IMPACTS])
-    if n_impacts > len(impact_buffer):
+    if n_impacts > impact_capacity:
         raise RuntimeError(f"{n_impacts} impacts: more than the simulator records")
-    relay = edge_levels[np.searchsorted(edge_times, sample_times, side="right") - 1]
-    return SimulationResult(
-        sample_times,
-        *samples.T,
-        relay.astype(np.uint8),
-        edge_times,
-        edge_levels,
-        impact_buffer[:n_impacts].copy(),
-        {
-            name: int(stats[i])
-            for i, name in enumerate(("steps", "rejected", "events", "impacts", "rhs_evaluations"))
-        },
-    )
+    return samples, stats, impact_buffer[:n_impacts].copy()

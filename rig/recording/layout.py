@@ -29,6 +29,12 @@ RECORDING_METADATA = "rig.recording"
 RECORDING_END_METADATA = "rig.recording.end"
 
 
+def delay_key(stream: str) -> str:
+    """Session metadata key of a stream's known sample-to-last-byte delay [s] (taken out of
+    the recorded times; an offline refit from the receive times takes it out again)."""
+    return f"{stream}_delay_s"
+
+
 class RecordingFormatError(ValueError):
     """A file that is MCAP but not laid out as a rig recording (or a damaged block)."""
 

@@ -27,6 +27,7 @@ from rig.recording.layout import (
     SESSION_METADATA,
     RecordingFormatError,
     StreamLayout,
+    delay_key,
 )
 from rig.recording.writer import PART_SUFFIX
 from rig.session_data import (
@@ -303,7 +304,7 @@ def _stream_delay_s(raw: RawRecording, name: str) -> float:
     """The known delay from a stream's sample to its last byte arriving (frame length over
     the baud rate, a measuring cycle), as the session recorded it (`<stream>_delay_s`);
     0 for recordings made before it was stored."""
-    value = raw.metadata.get(SESSION_METADATA, {}).get(f"{name}_delay_s")
+    value = raw.metadata.get(SESSION_METADATA, {}).get(delay_key(name))
     return float(value) if value is not None else 0.0
 
 

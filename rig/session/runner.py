@@ -26,6 +26,7 @@ from rich.console import Console
 
 from drivers.interfaces import AngleBatch, UploadReport
 from rig.recording import SessionWriter
+from rig.recording.layout import delay_key
 from rig.session.config import TWIN, SessionConfig
 from rig.session.delays import encoder_delay_s, laser_delay_s
 from rig.session.guardian import Guardian, GuardianError
@@ -660,7 +661,7 @@ class SessionRunner:
         metadata.update({f"{name}_identity": text for name, text in identities.items()})
         metadata.update(_supply_metadata(self.config))  # the config as given: "twin" ports
         # Taken out of the recorded times; a refit from the stored receive times needs them too.
-        metadata.update({f"{name}_delay_s": f"{delay:.9g}" for name, delay in delays.items()})
+        metadata.update({delay_key(name): f"{delay:.9g}" for name, delay in delays.items()})
         return metadata
 
     def _attachments(self, config: SessionConfig) -> list[tuple[str, str, bytes]]:

@@ -12,6 +12,7 @@ import numpy as np
 from rig.config.rig import RigConfig
 from rig.identify import Identification, IdentifySettings, Instruments, record, report_document
 from rig.identify.measured import block_average
+from rig.identify.measurement import INSTRUMENT_PRESETS
 from rig.model import RigModel, SwitchingInput, simulate
 from rig.recording import read_session, write_session
 from rig.session_data import SessionData
@@ -153,8 +154,7 @@ POINT_RATE = 137.0
 # scatter by microseconds, not the legacy sketch's 0.1 ms. That matters here: the edges are
 # found from the sampled switching signal, and a closing misplaced by 0.1 ms moves the mains
 # phase of its current pulse enough to leave microns of displacement residual.
-DRIVEN_INSTRUMENTS = Instruments(encoder_rate_hz=1000.0, counts_per_rev=1024,
-                                 laser_noise_m=1.5e-6, timing_jitter_s=1e-5)
+DRIVEN_INSTRUMENTS = INSTRUMENT_PRESETS["rigenc"]
 
 
 def driven_truth() -> RigModel:
