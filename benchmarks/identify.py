@@ -88,6 +88,7 @@ def profiled(action: Callable[[], T]) -> tuple[float, float, T]:
     wall, cpu, result = timed(lambda: profile.runcall(action))
     text = io.StringIO()
     pstats.Stats(profile, stream=text).sort_stats("cumulative").print_stats(PROFILE_ENTRIES)
+    pstats.Stats(profile, stream=text).sort_stats("tottime").print_stats(PROFILE_ENTRIES)
     print(text.getvalue())
     return wall, cpu, result
 

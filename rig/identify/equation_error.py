@@ -17,17 +17,18 @@ grid over the mains phase (the cost is periodic in it) picks the basin."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 from numba import njit, types
 from scipy.optimize import least_squares
 from scipy.signal import savgol_filter
 
-from rig.identify.evaluation import Point
+from rig.identify.evaluation import Point, map_windows
 from rig.identify.fitting import ParameterVector
 from rig.identify.study import Study
 from rig.model import integrator as core
-from rig.model.rig_model import RigModel
 from rig.model.terms import TERM_FUNCTION_TYPE
 
 SUBSTEP = 5e-4  # [s] RK4 step of the current between samples (L/R is a few ms)
@@ -36,7 +37,7 @@ FILTER_SPAN = 0.04  # [s] Savitzky–Golay window of the derivatives
 
 @njit(types.float64(TERM_FUNCTION_TYPE, types.float64[::1], types.float64, types.float64,
                     types.float64[:, ::1], types.int64, types.float64, types.float64,
-                    types.float64[::1], types.float64[::1]), cache=True)
+                    types.float64[::1], types.float64[::1]), cache=True, nogil=True)
 def _didt_at(terms, p, start, span, states, k, t, current, x, out):
     """di/dt at time t inside [start, start + span], the states interpolated there."""
     a = (t - start) / span
@@ -49,7 +50,8 @@ def _didt_at(terms, p, start, span, states, k, t, current, x, out):
 
 
 @njit(types.void(TERM_FUNCTION_TYPE, types.float64[::1], types.float64[::1],
-                 types.float64[:, ::1], types.float64[::1], types.float64[::1]), cache=True)
+                 types.float64[:, ::1], types.float64[::1], types.float64[::1]), cache=True,
+      nogil=True)  # the sessions' equations run on a thread each
 def _support_force(terms, p, t, states, relay, force):
     """Q_y along measured states (columns y, ẏ, θ, θ̇), the current integrated from 0 at
     each closing with RK4 substeps (states linear in between); `relay[k]` is the conduction
@@ -113,10 +115,11 @@ class SupportEquation:
             [self.y, self.ydot, self.theta, self.thetadot]))
         self.study = study
 
-    def residual(self, model: RigModel, offset: float) -> np.ndarray:
-        """The equation error with the laser's zero at `offset` [m]."""
-        edge_t, edge_l = self.study.evaluator.conduction(model)[self.run_index]
-        model = self.study.evaluator.model_for(model, self.run_index)
+    def residual(self, point: Point, offset: float) -> np.ndarray:
+        """The equation error of the point's model with the laser's zero at `offset` [m]."""
+        evaluator = self.study.evaluator
+        edge_t, edge_l = evaluator.conduction(point)[self.run_index]
+        model = evaluator.model_for(point.model, self.run_index, point.session(self.run_index))
         moved = self.states.copy()
         moved[:, 0] -= offset
         y = moved[:, 0]
@@ -144,13 +147,16 @@ class SupportEquation:
 
 
 def initial_parameters(study: Study, point: Point, params: ParameterVector,
-                       phases: int = 12, refined: int = 2) -> Point:
+                       phases: int = 12, refined: int = 2,
+                       sessions: Sequence[int] | None = None) -> Point:
     """The point with its dynamics parameters and laser zeros set by equation error (every
-    other value kept). Runs without both signals are skipped; nothing changes if none has.
-    The mains phase: the cost on a grid of `phases` (1: from where it is), then least squares
-    from the `refined` best."""
+    other value kept). Runs without both signals, or not among `sessions`, are skipped;
+    nothing changes if none is left.
+    The mains phase (each session's own): the cost on a grid of `phases` (1: from where it
+    is), then least squares from the `refined` best of each session."""
     usable = [k for k, run in enumerate(study.runs)
-              if {"angle", "displacement"} <= set(run.signals)]
+              if {"angle", "displacement"} <= set(run.signals)
+              and (sessions is None or k in sessions)]
     dynamic = [f for f in params.free if f.kind in ("dynamics", "relay")]
     if not usable or not dynamic:
         return point
@@ -162,23 +168,39 @@ def initial_parameters(study: Study, point: Point, params: ParameterVector,
     upper = np.concatenate([[f.upper for f in dynamic], zeros + span])
     scale = np.concatenate([[f.scale for f in dynamic], np.full(len(usable), max(span, 1e-6))])
 
-    def residual(u: np.ndarray) -> np.ndarray:
+    def pieces(u: np.ndarray) -> list[np.ndarray]:
         x = u * scale
-        model = sub.apply(point, x[: len(dynamic)]).model
-        return np.concatenate([e.residual(model, z) for e, z in
-                               zip(equations, x[len(dynamic):], strict=True)])
+        moved = sub.apply(point, x[: len(dynamic)])
+        for k in usable:  # compiled here, not in the worker threads
+            study.evaluator.model_for(moved.model, k, moved.session(k)).compiled_terms  # noqa: B018
+        return map_windows(lambda pair: pair[0].residual(moved, pair[1]),
+                           list(zip(equations, x[len(dynamic):], strict=True)))
+
+    def residual(u: np.ndarray) -> np.ndarray:
+        return np.concatenate(pieces(u))
 
     start = np.concatenate([sub.values(point), zeros])
-    names = [f.name for f in dynamic]
+    # Where each usable session's mains phase sits in x (a run's equation sees only its own).
+    phase_index = {k: j for j, f in enumerate(dynamic) if f.model_name == "supply.phase"
+                   for k in ([f.run] if f.per_session else usable)}
     starts = [start]
-    if "supply.phase" in names and phases > 1:
-        index = names.index("supply.phase")
-        grid = []
-        for phase in np.linspace(-math.pi, math.pi, phases, endpoint=False):
+    if phase_index and phases > 1:
+        grid = np.linspace(-math.pi, math.pi, phases, endpoint=False)
+        costs = np.empty((len(grid), len(usable)))
+        for g, phase in enumerate(grid):
             s = start.copy()
-            s[index] = phase
-            grid.append((float(np.sum(residual(s / scale) ** 2)), s))
-        starts = [s for _, s in sorted(grid, key=lambda item: item[0])[:refined]]
+            s[list(set(phase_index.values()))] = phase
+            costs[g] = [float(np.sum(piece**2)) for piece in pieces(s / scale)]
+        # Each phase's cost: that of the sessions it drives (all of them if it is shared).
+        ranked = {index: np.argsort(sum(costs[:, usable.index(k)] for k, i in
+                                        phase_index.items() if i == index))
+                  for index in set(phase_index.values())}
+        starts = []
+        for rank in range(refined):
+            s = start.copy()
+            for index, order in ranked.items():
+                s[index] = grid[order[rank]]
+            starts.append(s)
     best, best_cost = start, math.inf
     for s in starts:
         fit = least_squares(residual, np.clip(s, lower, upper) / scale,
@@ -186,11 +208,10 @@ def initial_parameters(study: Study, point: Point, params: ParameterVector,
                             max_nfev=40)
         if fit.cost < best_cost:
             best, best_cost = fit.x * scale, fit.cost
-    if "supply.phase" in names:
-        index = names.index("supply.phase")
+    for index in set(phase_index.values()):
         best[index] = (best[index] + math.pi) % (2 * math.pi) - math.pi
 
     moved = ParameterVector(dynamic, params.ties).apply(point, best[: len(dynamic)])
     offsets = moved.offsets.copy()
     offsets[usable, 1] = best[len(dynamic):]
-    return Point(moved.model, offsets, moved.states)
+    return replace(moved, offsets=offsets)

@@ -2,7 +2,9 @@
 the measurements.
 
 A `Point` is everything the predictions depend on: the model (its values, its relay and sensor
-terms), the sensor offsets of each session and the initial state of every window. Predictions
+terms), each session's own values (the mains phase at the session's t = 0: a recording starts
+anywhere in the mains cycle), the sensor offsets of each session and the initial state of
+every window. Predictions
 of a signal are the model's sensor terms applied to the simulated state, plus the session's
 offset (the encoder's magnet zero, the laser's zero). Residuals are (prediction − measurement)
 divided by the signal's weight σ, window by window, signals in a fixed order.
@@ -14,7 +16,7 @@ from __future__ import annotations
 
 import os
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from typing import TypeVar
@@ -47,43 +49,65 @@ class Point:
     model: RigModel
     offsets: np.ndarray  # (runs, 2): angle offset [rad], displacement offset [m]
     states: np.ndarray  # (windows, 5): initial state of every window
+    # Per run, model values that are the session's own (empty: none); they act on the
+    # simulation (dynamics and relay terms), over the model's value.
+    sessions: tuple[Mapping[str, float], ...] = ()
 
     def with_states(self, states: np.ndarray) -> Point:
         return replace(self, states=states)
+
+    def session(self, run: int) -> Mapping[str, float]:
+        return self.sessions[run] if self.sessions else {}
 
 
 class Evaluator:
     """Simulates and measures windows of prepared runs."""
 
     def __init__(self, runs: list[Run], windows: list[Window], signals: Sequence[str],
-                 tolerances: Tolerances, sigma: dict[str, float]) -> None:
+                 tolerances: Tolerances, sigma: dict[str, float],
+                 ties: Mapping[str, str] | None = None) -> None:
         self.runs = runs
         self.windows = windows
         self.signals = tuple(signals)
         self.tolerances = tolerances
         self.sigma = dict(sigma)
+        # tied parameter -> its source: a session's own value carries to what is tied to it
+        self.ties = dict(ties or {})
         self.simulations = 0  # window-passes run, for the report's cost figures
         self._last_model: RigModel | None = None
-        self._per_run: dict[int, RigModel] = {}
+        self._per_run: dict[tuple[int, tuple[tuple[str, float], ...]], RigModel] = {}
         self._lock = threading.Lock()
 
-    def model_for(self, model: RigModel, run: int) -> RigModel:
-        """The model with the run's own settings (e.g. its supply voltage) applied."""
-        values = self.runs[run].values
+    def derived(self, runs: list[Run] | None = None,
+                windows: list[Window] | None = None) -> Evaluator:
+        """An evaluator of other runs or windows, with the same signals, weights and ties."""
+        return Evaluator(self.runs if runs is None else runs,
+                         self.windows if windows is None else windows, self.signals,
+                         self.tolerances, self.sigma, self.ties)
+
+    def model_for(self, model: RigModel, run: int,
+                  session: Mapping[str, float] | None = None) -> RigModel:
+        """The model with the run's own settings (its supply voltage) and the session's own
+        values (`Point.session`) applied."""
+        values = {**self.runs[run].values, **(session or {})}
+        values.update({tied: values[source] for tied, source in self.ties.items()
+                       if source in values and tied in model.values})
         if not values:
             return model
+        key = (run, tuple(sorted(values.items())))
         with self._lock:  # windows of several fits may ask at once
-            if model is not self._last_model:
+            if model is not self._last_model or len(self._per_run) > 64:
                 self._last_model, self._per_run = model, {}
-            if run not in self._per_run:
-                self._per_run[run] = model.with_values(values)
-            return self._per_run[run]
+            if key not in self._per_run:
+                self._per_run[key] = model.with_values(values)
+            return self._per_run[key]
 
     # ------------------------------------------------------------------ simulation
-    def conduction(self, model: RigModel) -> list[tuple[np.ndarray, np.ndarray]]:
+    def conduction(self, point: Point) -> list[tuple[np.ndarray, np.ndarray]]:
         """Each run's commanded edges passed through the model's relay terms."""
         out = []
-        for run in self.runs:
+        for k, run in enumerate(self.runs):
+            model = self.model_for(point.model, k, point.session(k))
             times, levels = run.edge_times.astype(float), run.edge_levels.astype(np.int64)
             for term in model.relay_terms:
                 times, levels = term.transform(times, levels, model.term_values(term))
@@ -111,13 +135,13 @@ class Evaluator:
             self.simulations += 1
         return out
 
-    def simulate(self, model: RigModel, states: np.ndarray,
-                 which: Sequence[int]) -> list[np.ndarray] | None:
+    def simulate(self, point: Point, which: Sequence[int]) -> list[np.ndarray] | None:
         """Raw states of windows `which` (indices into self.windows); None if the model
         cannot be simulated there (it blew up or the integrator gave up)."""
-        edges = self.conduction(model)
-        models = {run: self.model_for(model, run) for run in {self.windows[w].run
-                                                              for w in which}}
+        edges = self.conduction(point)
+        states = point.states
+        models = {run: self.model_for(point.model, run, point.session(run))
+                  for run in {self.windows[w].run for w in which}}
         for per_run in models.values():
             per_run.compiled_terms  # noqa: B018 -- compiled here, not in the worker threads
 
@@ -165,7 +189,7 @@ class Evaluator:
 
     def residuals(self, point: Point, which: Sequence[int],
                   raw: list[np.ndarray] | None = None) -> list[np.ndarray] | None:
-        raw = self.simulate(point.model, point.states, which) if raw is None else raw
+        raw = self.simulate(point, which) if raw is None else raw
         if raw is None:
             return None
         out = []

@@ -8,7 +8,8 @@
   stiffness and the support's viscous and Coulomb friction (k, cy, σy); the masses are taken
   from the config (free vibration only tells k/M).
 - driven: the coupled rig under switching. Fits what model.md says is unknown about the
-  solenoid and circuit (R, A, s0) and the mains phase at t = 0 on the session clock.
+  solenoid and circuit (R, A, s0) and each session's own mains phase at its t = 0 (a
+  recording starts anywhere in the mains cycle).
 Every experiment also fits each session's sensor offsets (the encoder's zero is wherever its
 magnet sits; the laser's zero is wherever it was set), and each window's initial state."""
 
@@ -28,8 +29,11 @@ SIGNALS = {"free-decay": ("angle",), "free-vibration": ("displacement",),
 DEFAULT_FREE = {
     "free-decay": ("viscous_theta.c", "coulomb.sigma_theta"),
     "free-vibration": ("spring.stiffness", "viscous_y.c", "coulomb.sigma_y"),
-    "driven": ("solenoid.a", "supply.phase"),
+    "driven": ("solenoid.a",),
 }
+# Values each session has its own of, fitted per session: the mains phase at the session's
+# t = 0 (a recording starts anywhere in the mains cycle, so two sessions never share it).
+PER_SESSION = {"free-decay": (), "free-vibration": (), "driven": ("supply.phase",)}
 PLAIN_FREE = ("gravity.g", "viscous_theta.c", "coulomb.sigma_theta")
 # Without mains the solution is smooth between friction events: longer steps are as exact.
 FREE_TOLERANCES = Tolerances(rtol=1e-8, atol=1e-9, max_step=0.01)
@@ -90,6 +94,7 @@ class Setup:
     experiment: str
     model: RigModel  # the base model of the set-up (clamped, pendulums removed, ...)
     free: tuple[str, ...]  # model parameters fitted from the start
+    per_session: tuple[str, ...]  # model parameters fitted per session from the start
     signals: tuple[str, ...]
     state_indices: tuple[int, ...]
     window_s: float
@@ -128,10 +133,13 @@ def make_setup(experiment: str, config: RigConfig | None, window_s: float,
         chosen = DEFAULT_FREE[experiment]
     if values:
         model = model.with_values(values)
-    names = tuple(dict.fromkeys(n for n in (*chosen, *free) if n not in fixed))
-    unknown = [n for n in names if n not in model.parameters]
+    own = PER_SESSION[experiment] if plain is None else ()
+    per_session = tuple(n for n in own if n not in fixed)
+    names = tuple(dict.fromkeys(n for n in (*chosen, *free) if n not in fixed
+                                and n not in own))
+    unknown = [n for n in (*names, *per_session) if n not in model.parameters]
     if unknown:
         raise ValueError(f"cannot fit {unknown}: not parameters of the {experiment} model")
     tolerances = DRIVEN_TOLERANCES if experiment == "driven" else FREE_TOLERANCES
-    return Setup(experiment, model, names, SIGNALS[experiment], STATE_INDICES[experiment],
-                 window_s, tolerances, plain)
+    return Setup(experiment, model, names, per_session, SIGNALS[experiment],
+                 STATE_INDICES[experiment], window_s, tolerances, plain)

@@ -36,18 +36,29 @@ RELATIVE_STEP = 1e-3
 
 @dataclass(frozen=True)
 class FreeParameter:
-    name: str  # qualified model name, or "offset.<signal>[<session>]"
+    name: str  # qualified model name, "<model name>[<session>]" or "offset.<signal>[<session>]"
     kind: str  # "dynamics", "relay", "sensor" or "offset"
     unit: str
     lower: float
     upper: float
     scale: float  # typical magnitude: sets the finite-difference step
     periodic: bool = False
-    run: int = -1  # offsets: the session
+    run: int = -1  # offsets and a session's own values: the session
     signal: str = ""  # offsets: the signal
 
+    @property
+    def per_session(self) -> bool:
+        """A model value that is each session's own (`Point.sessions`)."""
+        return self.run >= 0 and self.kind != "offset"
 
-def model_parameter(model: RigModel, name: str, scale: float | None = None) -> FreeParameter:
+    @property
+    def model_name(self) -> str:
+        return self.name.split("[", 1)[0] if self.per_session else self.name
+
+
+def model_parameter(model: RigModel, name: str, scale: float | None = None,
+                    session: tuple[int, str] | None = None) -> FreeParameter:
+    """A model value to fit; `session` (run index, name): that session's own value."""
     table = model.parameters
     if name not in table:
         raise KeyError(f"unknown model parameter {name!r}; known: {sorted(table)}")
@@ -64,8 +75,11 @@ def model_parameter(model: RigModel, name: str, scale: float | None = None) -> F
             abs(parameter.upper), abs(parameter.lower), 1e-12))
     periodic = parameter.unit == "rad" and math.isclose(parameter.upper - parameter.lower,
                                                         2 * math.pi)
-    return FreeParameter(name, kind, parameter.unit, parameter.lower, parameter.upper,
-                         float(scale), periodic)
+    if session is not None and kind == "sensor":
+        raise ValueError(f"{name} re-measures the simulation: it cannot be a session's own")
+    run, label = (session[0], f"{name}[{session[1]}]") if session is not None else (-1, name)
+    return FreeParameter(label, kind, parameter.unit, parameter.lower, parameter.upper,
+                         float(scale), periodic, run=run)
 
 
 def offset_parameter(run: int, run_name: str, signal: str, scale: float) -> FreeParameter:
@@ -75,7 +89,8 @@ def offset_parameter(run: int, run_name: str, signal: str, scale: float) -> Free
 
 
 class ParameterVector:
-    """Maps a vector of free values onto a Point (model values, with ties, and offsets)."""
+    """Maps a vector of free values onto a Point (model values, with ties, the sessions' own
+    values and offsets)."""
 
     def __init__(self, free: Sequence[FreeParameter], ties: Mapping[str, str]) -> None:
         self.free = tuple(free)
@@ -89,26 +104,39 @@ class ParameterVector:
         return [f.name for f in self.free]
 
     def values(self, point: Point) -> np.ndarray:
-        return np.array([point.offsets[f.run, OFFSET_COLUMN[f.signal]] if f.kind == "offset"
-                         else point.model.values[f.name] for f in self.free], dtype=float)
+        def value(f: FreeParameter) -> float:
+            if f.kind == "offset":
+                return point.offsets[f.run, OFFSET_COLUMN[f.signal]]
+            if f.per_session:
+                return point.session(f.run).get(f.model_name, point.model.values[f.model_name])
+            return point.model.values[f.name]
+
+        return np.array([value(f) for f in self.free], dtype=float)
 
     def apply(self, point: Point, x: np.ndarray) -> Point:
         # Periodic parameters (a phase) wrap into their interval: a step across ±π is fine.
         x = np.where([f.periodic for f in self.free], self.bounds().apply(x), x)
         updates = {f.name: float(v) for f, v in zip(self.free, x, strict=True)
-                   if f.kind != "offset"}
+                   if f.kind != "offset" and not f.per_session}
         model = point.model
         if updates:
             merged = {**model.values, **updates}
             ties = {k: merged[s] for k, s in self.ties.items() if k in model.values}
             model = model.with_values({**updates, **ties})
+        sessions = point.sessions
+        if any(f.per_session for f in self.free):
+            own = [dict(point.session(k)) for k in range(len(point.offsets))]
+            for f, v in zip(self.free, x, strict=True):
+                if f.per_session:
+                    own[f.run][f.model_name] = float(v)
+            sessions = tuple(own)
         offsets = point.offsets
         if any(f.kind == "offset" for f in self.free):
             offsets = offsets.copy()
             for f, v in zip(self.free, x, strict=True):
                 if f.kind == "offset":
                     offsets[f.run, OFFSET_COLUMN[f.signal]] = v
-        return replace(point, model=model, offsets=offsets)
+        return replace(point, model=model, offsets=offsets, sessions=sessions)
 
     def bounds(self) -> Bounds:
         return Bounds(np.array([f.lower for f in self.free]),
@@ -212,14 +240,17 @@ class Problem:
             shifted = x.copy()
             shifted[j] += h
             moved = params.apply(point, shifted)
+            # A session's own value moves only that session's windows.
+            rows = [k for k, w in enumerate(which)
+                    if not free.per_session or ev.windows[w].run == free.run]
             if free.kind == "sensor":
                 trial = ev.residuals(moved, which, raw=raw)
             else:
-                trial = ev.residuals(moved, which)
+                trial = ev.residuals(moved, [which[k] for k in rows])
             if trial is None:
                 continue
-            for k, (r0, r1) in enumerate(zip(residuals, trial, strict=True)):
-                columns[k][:, j] = (r1 - r0) / h
+            for k, r1 in zip(rows, trial, strict=True):
+                columns[k][:, j] = (r1 - residuals[k]) / h
         return columns
 
     def _columns_states(self, point: Point, which: Sequence[int],
@@ -248,7 +279,7 @@ class Problem:
 
         def evaluate(x: np.ndarray, states_block: np.ndarray) -> list[np.ndarray] | None:
             trial = assemble(x, states_block)
-            raw = ev.simulate(trial.model, trial.states, which)
+            raw = ev.simulate(trial, which)
             if raw is None:
                 return None
             residuals = ev.residuals(trial, which, raw=raw)
@@ -260,7 +291,7 @@ class Problem:
             trial = assemble(x, states_block)
             same = ("x" in cache and np.array_equal(cache["x"], x)
                     and np.array_equal(cache["states"], states_block))
-            raw = cache["raw"] if same else ev.simulate(trial.model, trial.states, which)
+            raw = cache["raw"] if same else ev.simulate(trial, which)
             a = self._columns_global(trial, params, x, which, residuals, raw)  # type: ignore
             b = self._columns_states(trial, which, residuals)
             return Blocks(list(residuals), a, b, [ev.segments(ev.windows[w]) for w in which])
@@ -345,8 +376,7 @@ def edge_timing_covariance(evaluator: Evaluator, point: Point, which: Sequence[i
                                                         EDGE_SHIFT_S / steps))):
             runs = list(evaluator.runs)
             runs[k] = replace(run, edge_times=timing.shifted(run.edge_times, origin, spacing))
-            moved = Evaluator(runs, evaluator.windows, evaluator.signals,
-                              evaluator.tolerances, evaluator.sigma).residuals(point, which)
+            moved = evaluator.derived(runs=runs).residuals(point, which)
             if moved is None:
                 return None
             for t, r0, r1 in zip(tilde, blocks.r, moved, strict=True):

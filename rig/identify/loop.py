@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.stats import norm
@@ -35,7 +35,7 @@ from scipy.stats import norm
 from rig.config.rig import RigConfig
 from rig.identify.effects import Effect
 from rig.identify.equation_error import initial_parameters
-from rig.identify.evaluation import Evaluator, Point
+from rig.identify.evaluation import Point
 from rig.identify.fitting import (
     FitResult,
     ParameterVector,
@@ -141,10 +141,16 @@ class Identifier:
     def stage(self, fit: FitResult, effects: list[AddedEffect]) -> Stage:
         study, horizon = self.study, self.settings.prediction_horizon_s
         heldout_point = carried_states(study, fit.point, study.heldout_windows)
-        held_offsets = ParameterVector(study.offset_parameters(heldout=True), {})
-        if held_offsets.free:
-            # Sessions held out whole: their sensor zeros are theirs, fitted with the states.
-            held = study.problem.fit(heldout_point, held_offsets, study.heldout_windows,
+        held_own = ParameterVector(study.nuisance_parameters(fit.point.model, heldout=True),
+                                   {})
+        if held_own.free:
+            # Sessions held out whole: their sensor zeros and mains phase are theirs, fitted
+            # with the states (the phase from its equation-error grid: the cost has a basin
+            # every π).
+            if study.setup.experiment == "driven":
+                heldout_point = initial_parameters(study, heldout_point, held_own,
+                                                   sessions=study.sessions(heldout=True))
+            held = study.problem.fit(heldout_point, held_own, study.heldout_windows,
                                      STATE_ITERATIONS)
             heldout_point, heldout_residuals = held.point, held.residuals
         else:
@@ -215,12 +221,11 @@ class Identifier:
         to the full windows."""
         study = self.study
         windows = make_windows(study.runs, SHORT_HORIZON_S, at_closings=True)
-        evaluator = Evaluator(study.runs, windows, study.evaluator.signals,
-                              study.evaluator.tolerances, study.evaluator.sigma)
+        evaluator = study.evaluator.derived(windows=windows)
         problem = Problem(evaluator, study.setup.state_indices)
-        short = Point(point.model, point.offsets,
-                      initial_states(study.runs, windows, study.setup, point.offsets,
-                                     point.model, self.settings.windows.initial_fit_span_s))
+        short = point.with_states(initial_states(study.runs, windows, study.setup,
+                                                 point.offsets, point.model,
+                                                 self.settings.windows.initial_fit_span_s))
         self.progress(f"fitting on {len(windows)} short windows first")
         short, _ = problem.fit_states(short, range(len(windows)), STATE_ITERATIONS)
         fitted = problem.fit(short, params, list(range(len(windows))), STATE_ITERATIONS * 2)
@@ -242,7 +247,7 @@ class Identifier:
             free.append(model_parameter(model, effect.qualified(name), scale))
         params = stage.params.with_extra(free)
         params.ties.update(self.study.ties)
-        return Point(model, point.offsets, point.states), params
+        return replace(point, model=model), params
 
     def trial(self, stage: Stage, candidate: Candidate) -> Trial:
         point, params = self._candidate_point(stage, candidate)
@@ -373,7 +378,7 @@ def carried_states(study: Study, point: Point, which: list[int]) -> Point:
     which a relay closing at the window's start makes poor for the velocities."""
     ev = study.evaluator
     states = point.states.copy()
-    conduction = ev.conduction(point.model)
+    conduction = ev.conduction(point)
     targets = set(which)
     by_end = {(w.run, w.t1): k for k, w in enumerate(ev.windows) if k not in targets}
     for w in which:
@@ -383,7 +388,8 @@ def carried_states(study: Study, point: Point, which: list[int]) -> Point:
             continue
         previous = ev.windows[before]
         try:
-            end = ev.simulate_window(ev.model_for(point.model, previous.run), previous,
+            end = ev.simulate_window(ev.model_for(point.model, previous.run,
+                                                  point.session(previous.run)), previous,
                                      point.states[before], conduction[previous.run],
                                      np.array([previous.t1]))
         except (ValueError, ZeroDivisionError, FloatingPointError, OverflowError):

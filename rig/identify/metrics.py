@@ -26,7 +26,7 @@ def prediction_errors(study: Study, point: Point, which: list[int],
                       horizon: float) -> dict[str, np.ndarray]:
     """Residuals (measured − predicted) of each signal over the `horizon` after each window."""
     ev = study.evaluator
-    conduction = ev.conduction(point.model)
+    conduction = ev.conduction(point)
     out: dict[str, list[np.ndarray]] = {s: [] for s in ev.signals}
     for w in which:
         window = ev.windows[w]
@@ -35,7 +35,8 @@ def prediction_errors(study: Study, point: Point, which: list[int],
             continue
         times = np.unique(np.concatenate([window.times, ahead.times]))
         try:
-            raw = ev.simulate_window(ev.model_for(point.model, window.run), window,
+            raw = ev.simulate_window(ev.model_for(point.model, window.run,
+                                                  point.session(window.run)), window,
                                      point.states[w], conduction[window.run], times, ahead.t1)
         except (ValueError, ZeroDivisionError, FloatingPointError, OverflowError):
             continue

@@ -52,10 +52,10 @@ def forcing_phase(run_on_edges: np.ndarray, t: np.ndarray) -> np.ndarray:
 def collect(study: Study, point: Point, which: list[int]) -> dict[str, SignalResiduals]:
     """Residuals of every signal over windows `which`, with the fitted model's states."""
     ev = study.evaluator
-    raw = ev.simulate(point.model, point.states, which)
+    raw = ev.simulate(point, which)
     if raw is None:
         raise RuntimeError("the fitted model cannot be simulated on its own windows")
-    conduction = ev.conduction(point.model)
+    conduction = ev.conduction(point)
     parts: dict[str, dict[str, list[np.ndarray]]] = {s: {} for s in ev.signals}
     for w, states in zip(which, raw, strict=True):
         window = ev.windows[w]

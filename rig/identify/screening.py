@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import lsq_linear
@@ -102,12 +102,11 @@ class Screen:
     def __init__(self, study: Study, fit: FitResult) -> None:
         self.study = study
         self.fit = fit
-        self.point = Point(study.superset_of(fit.point.model), fit.point.offsets,
-                           fit.point.states)
+        self.point = replace(fit.point, model=study.superset_of(fit.point.model))
         self.which = fit.which
         self.residual = fit.residuals
         self.projector = Projector(fit.blocks, fit.lags)
-        self.raw = study.evaluator.simulate(self.point.model, self.point.states, self.which)
+        self.raw = study.evaluator.simulate(self.point, self.which)
         self.passes = 0
 
     # ------------------------------------------------------------------ columns
@@ -117,7 +116,7 @@ class Screen:
             model = model.with_values({effect.qualified(k): v for k, v in values.items()})
         else:
             model = effect.apply(model, values)
-        return Point(model, self.point.offsets, self.point.states)
+        return replace(self.point, model=model)
 
     def _residual_with(self, effect: Effect, values: dict[str, float]) -> list[np.ndarray]:
         point = self._point_with(effect, values)

@@ -20,6 +20,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.signal import fftconvolve
 
 # Relative ridge keeping the per-window blocks invertible when a state does not matter
 # (a pendulum at rest has no information on its velocity until it moves).
@@ -195,12 +196,14 @@ def profiled_columns(blocks: Blocks) -> list[np.ndarray]:
 
 
 def bartlett_long_run(scores: np.ndarray, lags: int) -> np.ndarray:
-    """Σ_t Σ_|l|≤L (1 − |l|/(L+1)) s_t s_{t+l}ᵀ of one stationary stretch of scores."""
-    total = scores.T @ scores
-    for lag in range(1, min(lags, len(scores) - 1) + 1):
-        cross = scores[lag:].T @ scores[:-lag]
-        total += (1.0 - lag / (lags + 1.0)) * (cross + cross.T)
-    return total
+    """Σ_t Σ_|l|≤L (1 − |l|/(L+1)) s_t s_{t+l}ᵀ of one stationary stretch of scores: Sᵀ(K∗S)
+    with K the Bartlett kernel, the convolution by FFT (a loop over hundreds of lags of
+    quantised residuals cost more than the fit's simulations)."""
+    reach = min(lags, len(scores) - 1)
+    if reach < 1 or scores.size == 0:
+        return scores.T @ scores
+    kernel = 1.0 - np.abs(np.arange(-reach, reach + 1)) / (lags + 1.0)
+    return scores.T @ fftconvolve(scores, kernel[:, None], mode="same", axes=0)
 
 
 @dataclass

@@ -62,18 +62,28 @@ class Study:
     def heldout_windows(self) -> list[int]:
         return [k for k, w in enumerate(self.windows) if w.heldout]
 
+    def sessions(self, heldout: bool = False) -> list[int]:
+        """The sessions that have fit windows (or, `heldout`, those held out whole)."""
+        fitted = {w.run for w in self.windows if not w.heldout}
+        return [k for k in range(len(self.runs)) if (k in fitted) != heldout]
+
     def offset_parameters(self, heldout: bool = False) -> list[FreeParameter]:
         """The sensor offsets of the sessions that have fit windows (or, `heldout`, of the
         sessions held out whole: nuisance there, fitted with the held-out windows' states)."""
-        fitted = {w.run for w in self.windows if not w.heldout}
-        out = []
-        for k, run in enumerate(self.runs):
-            if (k in fitted) == heldout:
-                continue
-            for signal in self.setup.signals:
-                scale = run.signals[signal].floor * 10
-                out.append(offset_parameter(k, run.name, signal, scale))
-        return out
+        return [offset_parameter(k, self.runs[k].name, signal,
+                                 self.runs[k].signals[signal].floor * 10)
+                for k in self.sessions(heldout) for signal in self.setup.signals]
+
+    def session_parameters(self, model: RigModel, heldout: bool = False
+                           ) -> list[FreeParameter]:
+        """Each session's own model values (`Setup.per_session`), for the same sessions as
+        `offset_parameters`."""
+        return [model_parameter(model, name, session=(k, self.runs[k].name))
+                for k in self.sessions(heldout) for name in self.setup.per_session]
+
+    def nuisance_parameters(self, model: RigModel, heldout: bool = False
+                            ) -> list[FreeParameter]:
+        return [*self.session_parameters(model, heldout), *self.offset_parameters(heldout)]
 
     def superset_of(self, model: RigModel) -> RigModel:
         """The superset model with the values of `model` (which holds the set-up's terms,
@@ -89,7 +99,7 @@ class Study:
 
     def base_parameters(self, model: RigModel) -> ParameterVector:
         free = [model_parameter(model, name) for name in self.setup.free]
-        return ParameterVector([*free, *self.offset_parameters()], self.ties)
+        return ParameterVector([*free, *self.nuisance_parameters(model)], self.ties)
 
 
 def _ranges(runs: list[Run], offsets: np.ndarray) -> SignalRanges:
@@ -179,10 +189,11 @@ def build_study(
     generic = effects_for(experiment, generic=True)
     superset, ties = superset_model(model, (*candidates, *generic), ranges)
     sigma = {s: max(run.signals[s].floor for run in runs) for s in signals}
-    evaluator = Evaluator(runs, windows, signals, setup.tolerances, sigma)
+    evaluator = Evaluator(runs, windows, signals, setup.tolerances, sigma, ties)
     problem = Problem(evaluator, setup.state_indices)
     study = Study(setup, runs, windows, evaluator, problem, holdout, ranges, candidates,
                   generic, ties, superset)
     states = initial_states(runs, windows, setup, offsets, model,
                             settings.windows.initial_fit_span_s)
-    return study, Point(model, offsets, states)
+    sessions = tuple({name: model.values[name] for name in setup.per_session} for _ in runs)
+    return study, Point(model, offsets, states, sessions)

@@ -134,6 +134,12 @@ def assert_within(outcome_: Outcome, truth: dict[str, float], sigmas: float = 3.
     assert not failures, "; ".join(failures)
 
 
+def nearest_alias(value: float, truth: float, period: float) -> float:
+    """The copy of `truth` (modulo `period`) nearest `value`: the motion sees the mains phase
+    only modulo π (the pull goes with i², the same for V and −V)."""
+    return truth + period * round((value - truth) / period)
+
+
 def assert_explained(before: float, after: float, noise: float) -> None:
     """The error after the loop is the instruments' noise, and the drop from before is what
     the effect explains: before² − after² ≈ before² − noise² (the effect's own share)."""
@@ -171,15 +177,23 @@ def switching(duration: float, seed: int):
     return random_intervals(0.05, 0.08, round(duration * POINT_RATE), POINT_RATE, seed=seed)
 
 
+def session_phase(model: RigModel, k: int) -> float:
+    """The mains phase at the t = 0 of driven session k: each starts elsewhere in the mains
+    cycle, as recordings do."""
+    return float(np.angle(np.exp(1j * (model.values["supply.phase"] + 2.3 * k))))
+
+
 def driven_sessions(model: RigModel, volts: tuple[float, ...], duration: float,
                     directory: Path, seed: int) -> list[tuple[str, SessionData, object]]:
-    """One recorded session per supply voltage (the voltage and the point rate in the
-    session metadata, as a recording would carry them)."""
+    """One recorded session per supply voltage, each at its own mains phase
+    (`session_phase`; the voltage and the point rate in the session metadata, as a recording
+    would carry them)."""
     out = []
     for k, volts_k in enumerate(volts):
         wave = switching(duration, seed + k)
-        data = record(model.with_values({"supply.voltage": volts_k}), wave, duration,
-                      DRIVEN_INSTRUMENTS, flick=5.0, seed=seed + k)
+        data = record(model.with_values({"supply.voltage": volts_k,
+                                         "supply.phase": session_phase(model, k)}),
+                      wave, duration, DRIVEN_INSTRUMENTS, flick=5.0, seed=seed + k)
         data.metadata["supply_voltage_v"] = repr(volts_k)
         data.metadata["waveform_point_rate_hz"] = repr(POINT_RATE)
         path = through_mcap(data, directory / f"driven_{volts_k:g}V.mcap")

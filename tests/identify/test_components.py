@@ -9,7 +9,13 @@ from rig.identify import LIBRARY, Instruments, identify, record
 from rig.identify.evaluation import Point
 from rig.identify.loop import final_model
 from rig.identify.measured import lattice_edges, switching_edges
-from rig.identify.solver import Blocks, Bounds, covariance, levenberg_marquardt
+from rig.identify.solver import (
+    Blocks,
+    Bounds,
+    bartlett_long_run,
+    covariance,
+    levenberg_marquardt,
+)
 from rig.waveforms import square
 from tests.identify.sessions import (
     FREE_DECAY_START,
@@ -17,6 +23,20 @@ from tests.identify.sessions import (
     free_decay_initial,
     free_decay_truth,
 )
+
+
+def test_bartlett_long_run_is_its_definition() -> None:
+    """The FFT form equals the sum over lags as written, for lag windows shorter and longer
+    than the stretch (correlated scores, several columns)."""
+    rng = np.random.default_rng(11)
+    for rows, columns, lags in ((500, 4, 37), (60, 3, 400), (3, 1, 5), (1, 2, 4)):
+        scores = np.cumsum(rng.normal(size=(rows, columns)), axis=0)
+        expected = scores.T @ scores
+        for lag in range(1, min(lags, rows - 1) + 1):
+            cross = scores[lag:].T @ scores[:-lag]
+            expected += (1.0 - lag / (lags + 1.0)) * (cross + cross.T)
+        np.testing.assert_allclose(bartlett_long_run(scores, lags), expected,
+                                   rtol=1e-10, atol=1e-12 * np.abs(expected).max())
 
 
 def test_least_squares_with_nuisance_blocks_matches_ordinary_least_squares() -> None:

@@ -9,6 +9,8 @@ voltages (the thesis drove at 14, 18 and 22 V)."""
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from rig.identify import LIBRARY, IdentifySettings, identify
@@ -19,8 +21,10 @@ from tests.identify.sessions import (
     driven_sessions,
     driven_start,
     driven_truth,
+    nearest_alias,
     noise_rms,
     outcome,
+    session_phase,
 )
 
 DURATION = 8.0
@@ -42,11 +46,17 @@ def test_driven_effect_is_found(tmp_path, effect: str, values: dict[str, float],
     assert result.added == [effect]
     assert result.document["effects_added"][0]["category"] == category
     heldout = result.heldout_intervals()
-    noise = max(noise_rms(truth.with_values({"supply.voltage": v}), data, "displacement",
-                          DURATION, switching=wave, flick=5.0, within=heldout)
-                for v, (_, data, wave) in zip(VOLTS, sessions, strict=True))
+    noise = max(noise_rms(truth.with_values({"supply.voltage": v,
+                                             "supply.phase": session_phase(truth, k)}),
+                          data, "displacement", DURATION, switching=wave, flick=5.0,
+                          within=heldout)
+                for k, (v, (_, data, wave)) in enumerate(zip(VOLTS, sessions, strict=True)))
     assert_explained(result.error("before", "heldout", "displacement_rms_m"),
                      result.error("after", "heldout", "displacement_rms_m"), noise)
-    assert_within(result, {"solenoid.a": DRIVEN_TRUTH["solenoid.a"],
+    # Each session's own mains phase too (they differ by 2.3 rad).
+    phases = {f"supply.phase[{name}]": nearest_alias(
+        result.parameter(f"supply.phase[{name}]")["value"], session_phase(truth, k), math.pi)
+        for k, (name, _, _) in enumerate(sessions)}
+    assert_within(result, {"solenoid.a": DRIVEN_TRUTH["solenoid.a"], **phases,
                            **{f"{LIBRARY[effect].term.name}.{k}": v
                               for k, v in values.items()}})
