@@ -148,10 +148,10 @@ class SupportEquation:
 
 def initial_parameters(study: Study, point: Point, params: ParameterVector,
                        phases: int = 12, refined: int = 2,
-                       sessions: Sequence[int] | None = None) -> Point:
+                       sessions: Sequence[int] | None = None, zeros: bool = True) -> Point:
     """The point with its dynamics parameters and laser zeros set by equation error (every
     other value kept). Runs without both signals, or not among `sessions`, are skipped;
-    nothing changes if none is left.
+    nothing changes if none is left. `zeros` False: the laser zeros are kept as they are.
     The mains phase (each session's own): the cost on a grid of `phases` (1: from where it
     is), then least squares from the `refined` best of each session."""
     usable = [k for k, run in enumerate(study.runs)
@@ -162,24 +162,27 @@ def initial_parameters(study: Study, point: Point, params: ParameterVector,
         return point
     equations = [SupportEquation(study, k, point.offsets) for k in usable]
     sub = ParameterVector(dynamic, {})
-    zeros = point.offsets[usable, 1]
+    fixed_zeros = point.offsets[usable, 1]
+    zero_values = fixed_zeros if zeros else fixed_zeros[:0]
     span = max(float(np.ptp(e.y)) for e in equations)
-    lower = np.concatenate([[f.lower for f in dynamic], zeros - span])
-    upper = np.concatenate([[f.upper for f in dynamic], zeros + span])
-    scale = np.concatenate([[f.scale for f in dynamic], np.full(len(usable), max(span, 1e-6))])
+    lower = np.concatenate([[f.lower for f in dynamic], zero_values - span])
+    upper = np.concatenate([[f.upper for f in dynamic], zero_values + span])
+    scale = np.concatenate([[f.scale for f in dynamic],
+                            np.full(len(zero_values), max(span, 1e-6))])
 
     def pieces(u: np.ndarray) -> list[np.ndarray]:
         x = u * scale
         moved = sub.apply(point, x[: len(dynamic)])
         for k in usable:  # compiled here, not in the worker threads
             study.evaluator.model_for(moved.model, k, moved.session(k)).compiled_terms  # noqa: B018
+        laser_zeros = x[len(dynamic):] if zeros else fixed_zeros
         return map_windows(lambda pair: pair[0].residual(moved, pair[1]),
-                           list(zip(equations, x[len(dynamic):], strict=True)))
+                           list(zip(equations, laser_zeros, strict=True)))
 
     def residual(u: np.ndarray) -> np.ndarray:
         return np.concatenate(pieces(u))
 
-    start = np.concatenate([sub.values(point), zeros])
+    start = np.concatenate([sub.values(point), zero_values])
     # Where each usable session's mains phase sits in x (a run's equation sees only its own).
     phase_index = {k: j for j, f in enumerate(dynamic) if f.model_name == "supply.phase"
                    for k in ([f.run] if f.per_session else usable)}
@@ -212,6 +215,8 @@ def initial_parameters(study: Study, point: Point, params: ParameterVector,
         best[index] = (best[index] + math.pi) % (2 * math.pi) - math.pi
 
     moved = ParameterVector(dynamic, params.ties).apply(point, best[: len(dynamic)])
+    if not zeros:
+        return moved
     offsets = moved.offsets.copy()
     offsets[usable, 1] = best[len(dynamic):]
     return replace(moved, offsets=offsets)

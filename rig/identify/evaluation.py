@@ -135,11 +135,26 @@ class Evaluator:
             self.simulations += 1
         return out
 
+    def initial_state(self, point: Point, w: int) -> np.ndarray:
+        """Window w's initial state. A signal held still there (`Window.resting`, its
+        samples left out) sits at rest where its sensor says, whatever the session's offset:
+        nothing else measures it, and an angle left free could wander by whole turns
+        unseen. (Its offset's column ignores this: a held pendulum does not move the
+        support.)"""
+        window = self.windows[w]
+        state = point.states[w]
+        if window.resting:
+            state = state.copy()
+            for signal, level in window.resting.items():
+                first = STATE_OF_SIGNAL[signal]
+                offset = point.offsets[window.run, OFFSET_COLUMN[signal]]
+                state[first: first + 2] = level - offset, 0.0
+        return state
+
     def simulate(self, point: Point, which: Sequence[int]) -> list[np.ndarray] | None:
         """Raw states of windows `which` (indices into self.windows); None if the model
         cannot be simulated there (it blew up or the integrator gave up)."""
         edges = self.conduction(point)
-        states = point.states
         models = {run: self.model_for(point.model, run, point.session(run))
                   for run in {self.windows[w].run for w in which}}
         for per_run in models.values():
@@ -147,8 +162,8 @@ class Evaluator:
 
         def one(w: int) -> np.ndarray:
             window = self.windows[w]
-            return self.simulate_window(models[window.run], window, states[w],
-                                        edges[window.run])
+            return self.simulate_window(models[window.run], window,
+                                        self.initial_state(point, w), edges[window.run])
 
         try:
             out = map_windows(one, which)

@@ -253,8 +253,11 @@ class Identifier:
         point, params = self._candidate_point(stage, candidate)
         try:
             if self.study.setup.experiment == "driven":
-                # Nearly linear in the forces: a robust start for the effect's strength.
-                point = initial_parameters(self.study, point, params, phases=1)
+                # Nearly linear in the forces: a robust start for the effect's strength, the
+                # parameters already fitted held where the fit put them.
+                new = ParameterVector([f for f in params.free
+                                       if f.name not in set(stage.params.names)], params.ties)
+                point = initial_parameters(self.study, point, new, phases=1, zeros=False)
             # The windows' states were fitted to the model without the effect: refit them
             # first (window by window, cheap) so the joint fit starts with the effect in.
             point, _ = self.study.problem.fit_states(point, self.study.fit_windows,
@@ -390,7 +393,7 @@ def carried_states(study: Study, point: Point, which: list[int]) -> Point:
         try:
             end = ev.simulate_window(ev.model_for(point.model, previous.run,
                                                   point.session(previous.run)), previous,
-                                     point.states[before], conduction[previous.run],
+                                     ev.initial_state(point, before), conduction[previous.run],
                                      np.array([previous.t1]))
         except (ValueError, ZeroDivisionError, FloatingPointError, OverflowError):
             continue

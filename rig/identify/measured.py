@@ -3,7 +3,8 @@ its noise floor, and the commanded switching edges.
 
 - Angle: the unwrapped encoder angle as recorded. Its zero is wherever the magnet sat, so the
   fit estimates an offset per session. Its noise floor is the quantisation, LSB/√12, with the
-  LSB from the counts per revolution (or, for imported CSV, from the data's smallest steps).
+  LSB from the counts per revolution (or, for imported CSV, from the data's smallest steps),
+  or the reading noise seen in the fourth differences where that is larger.
 - Displacement: the laser's samples, flagged ones dropped, block-averaged to about
   `displacement_rate_hz` (the laser is far faster than the support moves). Its floor comes
   from fourth differences of the raw samples (σ² = var(Δ⁴y)/70 for white noise; the motion
@@ -45,6 +46,11 @@ class Signal:
     @property
     def model_signal(self) -> str:
         return MODEL_SIGNAL[self.name]
+
+    @property
+    def reading_noise(self) -> float:
+        """The noise on top of the quantisation (all of the floor where there is none)."""
+        return math.sqrt(max(self.floor**2 - self.resolution**2 / 12.0, 0.0))
 
 
 @dataclass(frozen=True)
@@ -201,6 +207,19 @@ def fourth_difference_noise(values: np.ndarray) -> float:
     return float(1.4826 * np.median(np.abs(d4 - np.median(d4))) / math.sqrt(70.0))
 
 
+def trimmed_difference_noise(values: np.ndarray, keep: float = 0.99) -> float:
+    """Standard deviation of the noise on a smooth, densely sampled signal from the spread of
+    its fourth differences, the largest 1 − `keep` of them left out (wraps, glitches). Unlike
+    the median's, it measures quantised noise: the differences of a signal on a lattice are
+    mostly whole steps or 0. Where the quantisation error is correlated (slow motion) it
+    reads low, never high."""
+    d4 = np.diff(np.asarray(values, float), 4)
+    if len(d4) < 10:
+        return 0.0
+    d4 = d4[np.abs(d4) <= np.quantile(np.abs(d4), keep)]
+    return float(np.sqrt(np.mean(d4**2) / 70.0))
+
+
 def lattice_step(values: np.ndarray) -> float:
     """The quantisation step of a signal that only takes values on a lattice (0 if none is
     visible): the smallest step that the nonzero differences are whole multiples of."""
@@ -246,6 +265,10 @@ def angle_signal(session: SessionData) -> Signal:
     floor = resolution / math.sqrt(12.0) if resolution > 0 else 0.0
     if floor == 0.0:
         floor = max(fourth_difference_noise(stream.angle), 1e-6)
+    else:
+        # Reading noise adds to the quantisation (an AEAT's is about 0.3 LSB, which puts
+        # the floor 1.4× above LSB/√12), which the median of quantised differences misreads.
+        floor = max(floor, trimmed_difference_noise(stream.angle))
     order = np.argsort(stream.time, kind="stable")
     return Signal("angle", stream.time[order], np.asarray(stream.angle, float)[order], floor,
                   resolution)

@@ -37,7 +37,8 @@ def prediction_errors(study: Study, point: Point, which: list[int],
         try:
             raw = ev.simulate_window(ev.model_for(point.model, window.run,
                                                   point.session(window.run)), window,
-                                     point.states[w], conduction[window.run], times, ahead.t1)
+                                     ev.initial_state(point, w), conduction[window.run], times,
+                                     ahead.t1)
         except (ValueError, ZeroDivisionError, FloatingPointError, OverflowError):
             continue
         prediction = ev.predict(point.model, raw, window, point.offsets, times)

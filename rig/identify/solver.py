@@ -45,14 +45,19 @@ def _inverse(matrix: np.ndarray) -> np.ndarray:
     """Inverse of a symmetric positive semi-definite matrix whose variables have wildly
     different scales (metres next to newtons per cubic metre): equilibrated by its diagonal
     first, so the small ridge and the pseudo-inverse's cut-off are relative to each
-    variable's own scale."""
-    if len(matrix) == 0:
-        return matrix
-    d = np.sqrt(np.maximum(np.diag(matrix), 1e-300))
-    scaled = matrix / np.outer(d, d)
-    inverse = np.linalg.pinv(scaled + _RIDGE * np.eye(len(matrix)), rcond=1e-12,
+    variable's own scale. A variable with no information at all (a zero row: the angle of a
+    pendulum held by friction, its samples left out) gets zeros, as in the pseudo-inverse."""
+    out = np.zeros_like(matrix)
+    live = np.diag(matrix) > 0
+    if not live.any():
+        return out
+    block = matrix[np.ix_(live, live)]
+    d = np.sqrt(np.diag(block))
+    scaled = block / np.outer(d, d)
+    inverse = np.linalg.pinv(scaled + _RIDGE * np.eye(len(block)), rcond=1e-12,
                              hermitian=True)
-    return inverse / np.outer(d, d)
+    out[np.ix_(live, live)] = inverse / np.outer(d, d)
+    return out
 
 
 def damped_step(blocks: Blocks, lam: float) -> tuple[np.ndarray, list[np.ndarray],

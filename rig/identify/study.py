@@ -132,16 +132,22 @@ def superset_model(model: RigModel, effects: tuple[Effect, ...],
 
 def initial_states(runs: list[Run], windows: list[Window], setup: Setup, offsets: np.ndarray,
                    model: RigModel, span: float) -> np.ndarray:
+    """Each window's first-guess state from local fits of its data at its start; a signal
+    at rest there (`Window.resting`) sits still at its level."""
     states = np.zeros((len(windows), 5))
     states[:, 2] = model.hanging_angle if setup.experiment != "free-vibration" else 0.0
     for w, window in enumerate(windows):
         run = runs[window.run]
-        if "angle" in run.signals:
-            states[w, 2:4] = local_state(run.signals["angle"], window.t0, span,
-                                         offsets[window.run, 0])
-        if "displacement" in run.signals:
-            states[w, 0:2] = local_state(run.signals["displacement"], window.t0, span / 2,
-                                         offsets[window.run, 1])
+        for signal, (position, offset, fit_span) in (("angle", (2, 0, span)),
+                                                    ("displacement", (0, 1, span / 2))):
+            if signal not in run.signals:
+                continue
+            offset_value = offsets[window.run, offset]
+            if signal in window.resting:
+                states[w, position:position + 2] = window.resting[signal] - offset_value, 0.0
+            else:
+                states[w, position:position + 2] = local_state(
+                    run.signals[signal], window.t0, fit_span, offset_value)
     return states
 
 

@@ -13,7 +13,7 @@ current never needs a guess. Free experiments have no current and use equal wind
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -24,6 +24,17 @@ MIN_SAMPLES = 8  # per signal and window
 # A window whose signals all move less than this many noise floors is at rest: it only says
 # the friction holds (an inequality, not smooth in the parameters), so it is not used.
 MIN_MOTION_FLOORS = 12.0
+# The same holds for one signal held still while another moves (a pendulum held by friction
+# on a driven support), but only for a signal that does not move at all: its readings span
+# no more than one quantisation step plus this many standard deviations of reading noise
+# over the window (a second of noise spans about 6.5). Its samples are left out and its
+# level kept for the window's state.
+HELD_NOISE_SPAN = 7.0
+
+
+def held_still(signal: Signal, values: np.ndarray) -> bool:
+    band = signal.resolution + HELD_NOISE_SPAN * signal.reading_noise
+    return float(np.ptp(values)) <= band
 
 
 @dataclass
@@ -36,6 +47,8 @@ class Window:
     at: dict[str, np.ndarray]  # signal -> positions of those samples in `times`
     heldout: bool = False
     index: int = 0  # position in the session's sequence of windows
+    # signals held still while another moves -> the level they sat at (their rows are empty)
+    resting: dict[str, float] = field(default_factory=dict)
 
 
 def settling_time(signal: Signal) -> float:
@@ -75,20 +88,28 @@ def _boundaries(run: Run, length: float, at_closings: bool) -> np.ndarray:
 def make_window(run_index: int, run: Run, t0: float, t1: float, index: int,
                 require_motion: bool = True) -> Window | None:
     """The window [t0, t1) of a run; None when a signal has too few samples there, or (with
-    `require_motion`) when nothing moves."""
-    rows, chosen, moving = {}, [], False
+    `require_motion`) when nothing moves; then, too, a signal held still while another
+    moves is left out (`Window.resting`)."""
+    rows, moving = {}, False
     for name, signal in run.signals.items():
         lo, hi = np.searchsorted(signal.time, [t0, t1], side="left")
         if hi - lo < MIN_SAMPLES:
             return None
         rows[name] = np.arange(lo, hi)
-        chosen.append(signal.time[lo:hi])
         moving |= float(np.ptp(signal.value[lo:hi])) > MIN_MOTION_FLOORS * signal.floor
-    if require_motion and not moving:
-        return None
-    times = np.unique(np.concatenate(chosen))
+    resting = {}
+    if require_motion:
+        if not moving:
+            return None
+        for name, signal in run.signals.items():
+            values = signal.value[rows[name]]
+            if held_still(signal, values):
+                resting[name] = float(np.median(values))
+                rows[name] = rows[name][:0]
+    times = np.unique(np.concatenate([run.signals[name].time[r] for name, r in rows.items()]))
     at = {name: np.searchsorted(times, run.signals[name].time[r]) for name, r in rows.items()}
-    return Window(run_index, float(t0), float(t1), times, rows, at, index=index)
+    return Window(run_index, float(t0), float(t1), times, rows, at, index=index,
+                  resting=resting)
 
 
 def make_windows(runs: list[Run], length: float, at_closings: bool) -> list[Window]:
@@ -125,7 +146,9 @@ def assign_holdout(windows: list[Window], runs: int, mode: str, every: int) -> s
     else:
         for w in windows:
             w.heldout = w.index % every == every - 1
-        description = f"every {every}th window of each session (interleaved)"
+        suffix = {1: "st", 2: "nd", 3: "rd"}.get(every % 10 if every % 100 not in (11, 12, 13)
+                                                 else 0, "th")
+        description = f"every {every}{suffix} window of each session (interleaved)"
     fit = sum(not w.heldout for w in windows)
     held = len(windows) - fit
     if fit < 2 or held < 2:

@@ -8,7 +8,13 @@ import numpy as np
 from rig.identify import LIBRARY, Instruments, identify, record
 from rig.identify.evaluation import Point
 from rig.identify.loop import final_model
-from rig.identify.measured import lattice_edges, switching_edges
+from rig.identify.measured import (
+    Run,
+    Signal,
+    lattice_edges,
+    switching_edges,
+    trimmed_difference_noise,
+)
 from rig.identify.solver import (
     Blocks,
     Bounds,
@@ -16,6 +22,7 @@ from rig.identify.solver import (
     covariance,
     levenberg_marquardt,
 )
+from rig.identify.windows import make_window
 from rig.waveforms import square
 from tests.identify.sessions import (
     FREE_DECAY_START,
@@ -23,6 +30,51 @@ from tests.identify.sessions import (
     free_decay_initial,
     free_decay_truth,
 )
+
+
+def test_a_quantised_angle_s_noise_floor_includes_its_reading_noise() -> None:
+    """A 12-bit angle swinging at 2 kHz, read with Gaussian noise of 0, 0.3 and 1 LSB before
+    rounding: the floor is the total error's standard deviation, √(LSB²/12 + σ²), within
+    8 % (the median-based estimate reads 1.3× too high at 0.3 LSB, 1.8× without noise)."""
+    lsb = 2 * np.pi / 4096
+    t = np.arange(0.0, 20.0, 5e-4)
+    angle = 0.3 * np.sin(2 * np.pi * 0.9 * t) + 0.05 * np.sin(2 * np.pi * 3.1 * t)
+    rng = np.random.default_rng(2)
+    for noise_lsb in (0.0, 0.3, 1.0):
+        read = lsb * np.round(angle / lsb + rng.normal(0.0, noise_lsb, len(t)) if noise_lsb
+                              else angle / lsb)
+        expected = lsb * np.sqrt(1 / 12 + noise_lsb**2)
+        assert abs(trimmed_difference_noise(read) / expected - 1) < 0.08
+
+
+def test_a_pendulum_held_by_friction_on_a_moving_support_is_left_out_of_its_window() -> None:
+    """A 12-bit angle read with 0.3 LSB of noise while held still (its readings span 2 LSB)
+    beside a support that moves: the window keeps the displacement and leaves the angle out
+    at its median level. An angle swinging by 4 LSB stays in, and a window where nothing
+    moves is not used at all."""
+    lsb = 2 * np.pi / 4096
+    rng = np.random.default_rng(4)
+    t = np.arange(0.0, 1.0, 5e-4)
+    floor = lsb * np.sqrt(1 / 12 + 0.3**2)
+
+    def window(angle: np.ndarray, support_moves: bool):
+        read = lsb * np.round(angle / lsb + rng.normal(0.0, 0.3, len(t)))
+        y = 1e-3 * np.sin(2 * np.pi * 3 * t) if support_moves else np.zeros(len(t))
+        y = y + rng.normal(0.0, 1e-6, len(t))
+        run = Run("s", {"angle": Signal("angle", t, read, floor, lsb),
+                        "displacement": Signal("displacement", t, y, 1e-6)},
+                  np.array([0.0]), np.array([0]))
+        return make_window(0, run, 0.0, 1.0, 0), read
+
+    held, read = window(np.full(len(t), 0.0402), support_moves=True)
+    assert held is not None and np.ptp(read) <= 2.5 * lsb
+    assert set(held.resting) == {"angle"} and len(held.rows["angle"]) == 0
+    assert held.resting["angle"] == np.median(read)
+    assert len(held.rows["displacement"]) == len(t)
+    swinging, _ = window(0.0402 + 2 * lsb * np.sin(2 * np.pi * 2 * t), support_moves=True)
+    assert swinging is not None and not swinging.resting
+    assert len(swinging.rows["angle"]) == len(t)
+    assert window(np.full(len(t), 0.0402), support_moves=False)[0] is None
 
 
 def test_bartlett_long_run_is_its_definition() -> None:
