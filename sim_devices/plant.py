@@ -225,7 +225,9 @@ class Plant:
         for term in self.model.relay_terms:
             times, levels = term.transform(times, levels, self.model.term_values(term))
             times, levels = np.asarray(times, dtype=float), np.asarray(levels, dtype=np.int64)
-        keep = times >= t_start
+        # A change the terms moved past t_end (a late relay) is the next window's: that one
+        # looks back far enough to find its command again.
+        keep = (times >= t_start) & (times <= t_end)
         return np.maximum(times[keep], t_start), levels[keep]
 
     # ------------------------------------------------------------------ inputs

@@ -55,6 +55,30 @@ def test_a_saturated_solenoid_moves_the_support_as_the_model_predicts() -> None:
     assert np.abs(states[:, 2] - with_effect.theta).max() < 1e-6  # [rad]
 
 
+def test_a_late_relay_switches_the_plant_as_the_model_predicts() -> None:
+    """A relay that conducts 1.7 ms after it is commanded, the plant stepped so that every
+    commanded closing falls 0.5 ms before the end of a step (its conduction in the next one:
+    the plant crashed there): it moves as the model with the same delay."""
+    flicks = (Flick(at_s=0.0, dtheta_dot_rad_s=FLICK),)
+    config = PlantConfig(supply_voltage_v=18.0, flicks=flicks,
+                         effects=("relay_turn_on_delay:delay=0.0017",))
+    late = plant_model(config)
+    waveform = SwitchingWaveform(np.r_[np.zeros(20), np.ones(30), np.zeros(50)], 400.0)
+    plant = _plant(late, config)
+    plant.set_drive(waveform, 0.0)
+    closings = 0.05 + 0.25 * np.arange(4)
+    steps = np.sort(np.r_[closings + 0.0005, np.random.default_rng(3).uniform(0, 1, 40), 1.0])
+    for t in steps:
+        plant.advance_to(float(t))
+    truth = plant.truth()
+    grid, states = truth.t[truth.t <= DURATION], truth.states[truth.t <= DURATION]
+    predicted = simulate(late, waveform, DURATION, flick=FLICK, sample_times=grid)
+    prompt = simulate(plant_model(PlantConfig(supply_voltage_v=18.0, flicks=flicks)),
+                      waveform, DURATION, flick=FLICK, sample_times=grid)
+    assert np.abs(predicted.y - prompt.y).max() > 1e-5  # the delay is visible
+    assert np.abs(states[:, 0] - predicted.y).max() < 1e-7  # [m]
+
+
 def test_sensor_effects_act_on_what_the_instruments_measure() -> None:
     config = PlantConfig(
         supply_voltage_v=18.0,
