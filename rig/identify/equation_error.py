@@ -173,8 +173,7 @@ def initial_parameters(study: Study, point: Point, params: ParameterVector,
     def pieces(u: np.ndarray) -> list[np.ndarray]:
         x = u * scale
         moved = sub.apply(point, x[: len(dynamic)])
-        for k in usable:  # compiled here, not in the worker threads
-            study.evaluator.model_for(moved.model, k, moved.session(k)).compiled_terms  # noqa: B018
+        study.evaluator.run_models(moved, usable)
         laser_zeros = x[len(dynamic):] if zeros else fixed_zeros
         return map_windows(lambda pair: pair[0].residual(moved, pair[1]),
                            list(zip(equations, laser_zeros, strict=True)))
@@ -183,26 +182,23 @@ def initial_parameters(study: Study, point: Point, params: ParameterVector,
         return np.concatenate(pieces(u))
 
     start = np.concatenate([sub.values(point), zero_values])
-    # Where each usable session's mains phase sits in x (a run's equation sees only its own).
-    phase_index = {k: j for j, f in enumerate(dynamic) if f.model_name == "supply.phase"
-                   for k in ([f.run] if f.per_session else usable)}
+    # Where each usable session's own mains phase sits in x (its equation sees only it).
+    phase_index = {f.run: j for j, f in enumerate(dynamic)
+                   if f.per_session and f.model_name == "supply.phase" and f.run in usable}
     starts = [start]
     if phase_index and phases > 1:
         grid = np.linspace(-math.pi, math.pi, phases, endpoint=False)
         costs = np.empty((len(grid), len(usable)))
         for g, phase in enumerate(grid):
             s = start.copy()
-            s[list(set(phase_index.values()))] = phase
+            s[list(phase_index.values())] = phase
             costs[g] = [float(np.sum(piece**2)) for piece in pieces(s / scale)]
-        # Each phase's cost: that of the sessions it drives (all of them if it is shared).
-        ranked = {index: np.argsort(sum(costs[:, usable.index(k)] for k, i in
-                                        phase_index.items() if i == index))
-                  for index in set(phase_index.values())}
+        ranked = {j: np.argsort(costs[:, usable.index(k)]) for k, j in phase_index.items()}
         starts = []
         for rank in range(refined):
             s = start.copy()
-            for index, order in ranked.items():
-                s[index] = grid[order[rank]]
+            for j, order in ranked.items():
+                s[j] = grid[order[rank]]
             starts.append(s)
     best, best_cost = start, math.inf
     for s in starts:
@@ -211,8 +207,8 @@ def initial_parameters(study: Study, point: Point, params: ParameterVector,
                             max_nfev=40)
         if fit.cost < best_cost:
             best, best_cost = fit.x * scale, fit.cost
-    for index in set(phase_index.values()):
-        best[index] = (best[index] + math.pi) % (2 * math.pi) - math.pi
+    for j in phase_index.values():
+        best[j] = (best[j] + math.pi) % (2 * math.pi) - math.pi
 
     moved = ParameterVector(dynamic, params.ties).apply(point, best[: len(dynamic)])
     if not zeros:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import os
 import threading
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from typing import TypeVar
@@ -151,14 +151,19 @@ class Evaluator:
                 state[first: first + 2] = level - offset, 0.0
         return state
 
+    def run_models(self, point: Point, runs: Iterable[int]) -> dict[int, RigModel]:
+        """The point's model for each of `runs` (`model_for`), compiled here: work mapped
+        on the worker threads must not compile."""
+        models = {run: self.model_for(point.model, run, point.session(run)) for run in runs}
+        for model in models.values():
+            model.compiled_terms  # noqa: B018
+        return models
+
     def simulate(self, point: Point, which: Sequence[int]) -> list[np.ndarray] | None:
         """Raw states of windows `which` (indices into self.windows); None if the model
         cannot be simulated there (it blew up or the integrator gave up)."""
         edges = self.conduction(point)
-        models = {run: self.model_for(point.model, run, point.session(run))
-                  for run in {self.windows[w].run for w in which}}
-        for per_run in models.values():
-            per_run.compiled_terms  # noqa: B018 -- compiled here, not in the worker threads
+        models = self.run_models(point, {self.windows[w].run for w in which})
 
         def one(w: int) -> np.ndarray:
             window = self.windows[w]

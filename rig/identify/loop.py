@@ -149,7 +149,7 @@ class Identifier:
             # every π).
             if study.setup.experiment == "driven":
                 heldout_point = initial_parameters(study, heldout_point, held_own,
-                                                   sessions=study.sessions(heldout=True))
+                                                   sessions=study.session_runs(heldout=True))
             held = study.problem.fit(heldout_point, held_own, study.heldout_windows,
                                      STATE_ITERATIONS)
             heldout_point, heldout_residuals = held.point, held.residuals

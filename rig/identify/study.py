@@ -17,7 +17,7 @@ import numpy as np
 
 from rig.config.rig import RigConfig
 from rig.identify.effects import Effect, SignalRanges, effects_for, is_dynamics
-from rig.identify.evaluation import OFFSET_COLUMN, Evaluator, Point
+from rig.identify.evaluation import OFFSET_COLUMN, STATE_OF_SIGNAL, Evaluator, Point
 from rig.identify.experiments import Setup, make_setup
 from rig.identify.fitting import (
     FreeParameter,
@@ -62,7 +62,7 @@ class Study:
     def heldout_windows(self) -> list[int]:
         return [k for k, w in enumerate(self.windows) if w.heldout]
 
-    def sessions(self, heldout: bool = False) -> list[int]:
+    def session_runs(self, heldout: bool = False) -> list[int]:
         """The sessions that have fit windows (or, `heldout`, those held out whole)."""
         fitted = {w.run for w in self.windows if not w.heldout}
         return [k for k in range(len(self.runs)) if (k in fitted) != heldout]
@@ -72,14 +72,14 @@ class Study:
         sessions held out whole: nuisance there, fitted with the held-out windows' states)."""
         return [offset_parameter(k, self.runs[k].name, signal,
                                  self.runs[k].signals[signal].floor * 10)
-                for k in self.sessions(heldout) for signal in self.setup.signals]
+                for k in self.session_runs(heldout) for signal in self.setup.signals]
 
     def session_parameters(self, model: RigModel, heldout: bool = False
                            ) -> list[FreeParameter]:
         """Each session's own model values (`Setup.per_session`), for the same sessions as
         `offset_parameters`."""
         return [model_parameter(model, name, session=(k, self.runs[k].name))
-                for k in self.sessions(heldout) for name in self.setup.per_session]
+                for k in self.session_runs(heldout) for name in self.setup.per_session]
 
     def nuisance_parameters(self, model: RigModel, heldout: bool = False
                             ) -> list[FreeParameter]:
@@ -138,11 +138,11 @@ def initial_states(runs: list[Run], windows: list[Window], setup: Setup, offsets
     states[:, 2] = model.hanging_angle if setup.experiment != "free-vibration" else 0.0
     for w, window in enumerate(windows):
         run = runs[window.run]
-        for signal, (position, offset, fit_span) in (("angle", (2, 0, span)),
-                                                    ("displacement", (0, 1, span / 2))):
+        for signal, fit_span in (("angle", span), ("displacement", span / 2)):
             if signal not in run.signals:
                 continue
-            offset_value = offsets[window.run, offset]
+            position = STATE_OF_SIGNAL[signal]
+            offset_value = offsets[window.run, OFFSET_COLUMN[signal]]
             if signal in window.resting:
                 states[w, position:position + 2] = window.resting[signal] - offset_value, 0.0
             else:

@@ -121,12 +121,12 @@ def outcome(result: Identification) -> Outcome:
     return Outcome(report_document(result), result)
 
 
-def assert_within(outcome_: Outcome, truth: dict[str, float], sigmas: float = 3.0) -> None:
-    """Every named fitted value lies within `sigmas` of its reported standard error of the
-    truth."""
+def assert_within(document: dict, truth: dict[str, float], sigmas: float = 3.0) -> None:
+    """Every named fitted value of a report (`report.json`) lies within `sigmas` of its
+    reported standard error of the truth."""
     failures = []
     for name, true_value in truth.items():
-        entry = outcome_.parameter(name)
+        entry = document["parameters"][name]
         deviation = abs(entry["value"] - true_value) / entry["stderr"]
         if not deviation <= sigmas:
             failures.append(f"{name}: {entry['value']:.6g} ± {entry['stderr']:.3g}, truth "
@@ -146,6 +146,12 @@ def assert_explained(before: float, after: float, noise: float) -> None:
     assert before > 1.05 * noise, f"the effect was not visible: {before:.4g} vs {noise:.4g}"
     assert 0.9 * noise < after < 1.1 * noise, f"after {after:.4g} vs noise {noise:.4g}"
     assert before**2 - after**2 >= 0.8 * (before**2 - noise**2)
+
+
+def assert_heldout_explained(document: dict, key: str, noise: float) -> None:
+    """`assert_explained` on a report's held-out figure `key` (e.g. `angle_rms_rad`)."""
+    assert_explained(document["error_before"]["heldout"][key],
+                     document["error_after"]["heldout"][key], noise)
 
 
 # Driven sessions: explicit solenoid and circuit values (truth and the config the fit starts

@@ -16,7 +16,7 @@ import pytest
 from rig.identify import LIBRARY, IdentifySettings, identify
 from tests.identify.sessions import (
     DRIVEN_TRUTH,
-    assert_explained,
+    assert_heldout_explained,
     assert_within,
     driven_sessions,
     driven_start,
@@ -51,12 +51,11 @@ def test_driven_effect_is_found(tmp_path, effect: str, values: dict[str, float],
                           data, "displacement", DURATION, switching=wave, flick=5.0,
                           within=heldout)
                 for k, (v, (_, data, wave)) in enumerate(zip(VOLTS, sessions, strict=True)))
-    assert_explained(result.error("before", "heldout", "displacement_rms_m"),
-                     result.error("after", "heldout", "displacement_rms_m"), noise)
+    assert_heldout_explained(result.document, "displacement_rms_m", noise)
     # Each session's own mains phase too (they differ by 2.3 rad).
     phases = {f"supply.phase[{name}]": nearest_alias(
         result.parameter(f"supply.phase[{name}]")["value"], session_phase(truth, k), math.pi)
         for k, (name, _, _) in enumerate(sessions)}
-    assert_within(result, {"solenoid.a": DRIVEN_TRUTH["solenoid.a"], **phases,
+    assert_within(result.document, {"solenoid.a": DRIVEN_TRUTH["solenoid.a"], **phases,
                            **{f"{LIBRARY[effect].term.name}.{k}": v
                               for k, v in values.items()}})

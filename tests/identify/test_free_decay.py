@@ -11,7 +11,7 @@ from rig.model.standard_terms import QTHETA, THETA, THETADOT
 from tests.identify.sessions import (
     FREE_DECAY_START,
     FREE_DECAY_TRUTH,
-    assert_explained,
+    assert_heldout_explained,
     assert_within,
     config_with,
     free_decay_initial,
@@ -42,9 +42,8 @@ def test_encoder_eccentricity_is_found(tmp_path) -> None:
     assert result.document["effects_added"][0]["category"] == "sensor"
     noise = noise_rms(truth, data, "angle", DURATION, initial=initial,
                       within=result.heldout_intervals())
-    assert_explained(result.error("before", "heldout", "angle_rms_rad"),
-                     result.error("after", "heldout", "angle_rms_rad"), noise)
-    assert_within(result, {**FREE_DECAY_TRUTH, "encoder_eccentricity.sine": 0.004,
+    assert_heldout_explained(result.document, "angle_rms_rad", noise)
+    assert_within(result.document, {**FREE_DECAY_TRUTH, "encoder_eccentricity.sine": 0.004,
                            "encoder_eccentricity.cosine": -0.006})
 
 
@@ -61,7 +60,7 @@ def test_no_effect_is_added_to_a_clean_decay(tmp_path) -> None:
     after = result.error("after", "heldout", "angle_rms_rad")
     assert 0.9 * noise < after < 1.1 * noise
     assert after == result.error("before", "heldout", "angle_rms_rad")
-    assert_within(result, FREE_DECAY_TRUTH)
+    assert_within(result.document, FREE_DECAY_TRUTH)
 
 
 BEARING_LOAD = DynamicsTerm(
@@ -86,6 +85,6 @@ def test_an_unlisted_effect_is_found_in_form_by_the_generic_dictionary(tmp_path)
     assert "θ̇ cos θ" in found["form"]
     noise = noise_rms(truth, data, "angle", DURATION, initial=initial,
                       within=result.heldout_intervals())
-    assert_explained(result.error("before", "heldout", "angle_rms_rad"),
-                     result.error("after", "heldout", "angle_rms_rad"), noise)
-    assert_within(result, {**FREE_DECAY_TRUTH, "generic_qtheta.thetadot_cos_theta": -1.1e-5})
+    assert_heldout_explained(result.document, "angle_rms_rad", noise)
+    assert_within(result.document,
+                  {**FREE_DECAY_TRUTH, "generic_qtheta.thetadot_cos_theta": -1.1e-5})

@@ -10,7 +10,7 @@ from rig.identify import LIBRARY, identify
 from tests.identify.sessions import (
     FREE_VIBRATION_START,
     FREE_VIBRATION_TRUTH,
-    assert_explained,
+    assert_heldout_explained,
     assert_within,
     config_with,
     free_vibration_truth,
@@ -38,7 +38,6 @@ def test_support_effect_is_found(tmp_path, effect: str, values: dict[str, float]
     assert result.document["effects_added"][0]["category"] == category
     noise = noise_rms(truth, data, "displacement", DURATION, initial=RELEASE,
                       within=result.heldout_intervals())
-    assert_explained(result.error("before", "heldout", "displacement_rms_m"),
-                     result.error("after", "heldout", "displacement_rms_m"), noise)
-    assert_within(result, {**FREE_VIBRATION_TRUTH,
+    assert_heldout_explained(result.document, "displacement_rms_m", noise)
+    assert_within(result.document, {**FREE_VIBRATION_TRUTH,
                            **{f"{effect}.{k}": v for k, v in values.items()}})

@@ -32,7 +32,8 @@ from tests.identify.sessions import (
     FREE_VIBRATION_START,
     FREE_VIBRATION_TRUTH,
     POINT_RATE,
-    assert_explained,
+    assert_heldout_explained,
+    assert_within,
     config_with,
     driven_truth,
     free_decay_initial,
@@ -57,18 +58,6 @@ def _rig_file(directory: Path, config: RigConfig) -> Path:
     path = directory / "rig.toml"
     path.write_text(config_toml(config, "a test rig"), encoding="utf-8")
     return path
-
-
-def _assert_within(document: dict, truth: dict[str, float]) -> None:
-    """Every named fitted value within 3 of its reported standard errors of the truth."""
-    failures = []
-    for name, value in truth.items():
-        entry = document["parameters"][name]
-        if not abs(entry["value"] - value) <= 3 * entry["stderr"]:
-            failures.append(
-                f"{name}: {entry['value']:.6g} ± {entry['stderr']:.3g}, truth {value:.6g}"
-            )
-    assert not failures, "; ".join(failures)
 
 
 def _heldout(document: dict) -> list[tuple[float, float]]:
@@ -200,12 +189,8 @@ def test_undeclared_friction_is_found_on_an_arduino_free_decay(
     noise = imported_noise_rms(
         truth_model, data, "angle", DECAY_S, initial=initial, within=_heldout(document)
     )
-    assert_explained(
-        document["error_before"]["heldout"]["angle_rms_rad"],
-        document["error_after"]["heldout"]["angle_rms_rad"],
-        noise,
-    )
-    _assert_within(
+    assert_heldout_explained(document, "angle_rms_rad", noise)
+    assert_within(
         document, {**FREE_DECAY_TRUTH, **{f"stribeck_theta.{k}": v for k, v in STRIBECK.items()}}
     )
 
@@ -236,12 +221,8 @@ def test_undeclared_support_drag_is_found_on_a_laser_free_vibration(tmp_path: Pa
         initial=RELEASE_HIGH,
         within=_heldout(document),
     )
-    assert_explained(
-        document["error_before"]["heldout"]["displacement_rms_m"],
-        document["error_after"]["heldout"]["displacement_rms_m"],
-        noise,
-    )
-    _assert_within(
+    assert_heldout_explained(document, "displacement_rms_m", noise)
+    assert_within(
         document, {**FREE_VIBRATION_TRUTH, **{f"drag_y.{k}": v for k, v in SUPPORT_DRAG.items()}}
     )
 
