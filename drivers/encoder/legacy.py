@@ -365,19 +365,38 @@ def _line_time(state: np.ndarray, params: np.ndarray) -> tuple[int, int]:
         # read the same millis(), so the clock must move on.
         ceiling = max(last, state[_P_ALT_MS]) + params[_MAX_STEP_MS]
         m = _match_time(last // 1000, ceiling // 1000, mins, secs, tim, last + 1, ceiling, params)
-        if m < 0 and state[_PENDING] == 1 and state[_TENTATIVE] == 0:
+        if state[_PENDING] == 1 and state[_TENTATIVE] == 0:
             # Maybe the line before jumped ahead of the clock (a splice of pieces of two lines)
-            # and this one did not: then that one goes, and this one follows the clock.
+            # and this one did not: then that one goes, and this one follows the clock. Near a
+            # 16-bit turn of tix this line may also fit after the jump (at the mirror image of
+            # its time): the reading that leaves fewer lines missing wins.
             before = state[_CLOCK_BEFORE_MS]
-            ceiling = min(before + params[_MAX_STEP_MS], state[_P_MS] - 1)
-            m = _match_time(
-                before // 1000, ceiling // 1000, mins, secs, tim, before + 1, ceiling, params
-            )
-            if m >= 0:
-                _discard_pending(state)
-                state[_LAST_MS] = before
-                state[_PREV_MS] = -1
-                state[_PREV_BAD] = 1
+            pending_jumped = _periods(state, 1000 * (state[_P_MS] - before)) > 2
+            if m < 0 or pending_jumped:
+                before_ceiling = min(before + params[_MAX_STEP_MS], state[_P_MS] - 1)
+                m_before = _match_time(
+                    before // 1000,
+                    before_ceiling // 1000,
+                    mins,
+                    secs,
+                    tim,
+                    before + 1,
+                    before_ceiling,
+                    params,
+                )
+                # Lines missing: one period is the step after a good line, two after a splice
+                # (it took one line's place).
+                if m_before >= 0 and (
+                    m < 0
+                    or _periods(state, 1000 * (m_before - before)) - 2
+                    < _periods(state, 1000 * (m - last)) - 1
+                ):
+                    _discard_pending(state)
+                    state[_LAST_MS] = before
+                    state[_PREV_MS] = -1
+                    state[_PREV_BAD] = 1
+                    m = m_before
+                    ceiling = before_ceiling
         if m < 0:
             if state[_TENTATIVE] == 0:
                 _resync_streak(state, params, mins, secs, tim)

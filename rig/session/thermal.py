@@ -258,7 +258,9 @@ class ThermalBudget:
     def describe(self) -> str:
         config = self.config
         what = "output-on time" if config.counting is HeatingCount.OUTPUT_ON else "relay on-time"
-        return f"{config.max_on_s:.0f} s on, then {config.rest_s:.0f} s rest, counting {what}"
+        return (
+            f"{_seconds(config.max_on_s)} on, then {_seconds(config.rest_s)} rest, counting {what}"
+        )
 
     def check_waveform(self, levels: np.ndarray, point_rate: float) -> None:
         """Refuse a waveform whose single on-stretch is longer than the whole budget."""
@@ -280,12 +282,18 @@ class ThermalBudget:
         available = self.available_on_s()
         if available <= 0.0:
             raise ThermalBudgetError(
-                f"the solenoid must rest {rest_left:.0f} s more before a session "
-                f"({self.describe()}; state {self.state_file})"
+                f"the thermal budget is spent: the solenoid must rest {_seconds(rest_left)} more "
+                f"before a session ({self.describe()}; state {self.state_file})"
             )
         if output_on_s > available and self.config.on_exhausted == "stop":
             raise ThermalBudgetError(
-                f"the session needs {output_on_s:.0f} s of output-on time but the thermal budget "
-                f"allows {available:.0f} s now ({self.describe()}); shorten it, wait "
-                f"{self.config.rest_s:.0f} s with the output off, or set on_exhausted = 'pause'"
+                f"the session needs {_seconds(output_on_s)} of output-on time but the thermal "
+                f"budget allows {_seconds(available)} now ({self.describe()}); shorten it, wait "
+                f"{_seconds(self.config.rest_s)} with the output off, or set "
+                "on_exhausted = 'pause'"
             )
+
+
+def _seconds(value: float) -> str:
+    """A duration for messages: whole seconds when long, tenths when a budget is short."""
+    return f"{value:.0f} s" if value >= 10.0 else f"{value:.2g} s"

@@ -71,7 +71,9 @@ def duffing_samples(
     tau = np.arange(n_points) * step
 
     def rhs(t: float, state: np.ndarray) -> tuple[float, float]:
-        x, v = state
+        # Python floats: an escaping solution turns inf without numpy's overflow warnings
+        # (the error below says what happened).
+        x, v = float(state[0]), float(state[1])
         return v, amplitude * math.sin(omega * t) - alpha * v - beta * x - gamma * x * x * x
 
     if n_points == 1:

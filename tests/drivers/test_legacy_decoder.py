@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from drivers.encoder.legacy import LegacyLineDecoder, sketch_line
@@ -268,6 +268,10 @@ corruption = st.one_of(
     events=st.lists(corruption, max_size=4),
     cuts=st.lists(st.integers(1, 10**6), max_size=8),
 )
+# Found by hypothesis: a splice 200 ms ahead, 236 ms before a 16-bit turn of tix, where the
+# next lines also fit after it at the mirror images of their times (the clock was lost for ten
+# lines).
+@example(start=65_300, seed=0, skip=0, events=[("cut", 0, 3, 0, 5)], cuts=[])
 def test_corrupted_streams_never_yield_a_sample_that_was_not_sent(
     start: int, seed: int, skip: int, events: list, cuts: list[int]
 ) -> None:
