@@ -29,26 +29,51 @@ class RotationStats:
 def passes_over_top(t: np.ndarray, theta: np.ndarray, hysteresis: float) -> Passes:
     """Schmitt-trigger on the well index: the well changes from m to m±1 once θ is past
     (2m±1)π by `hysteresis`."""
-    shifted = (theta + np.pi) / (2 * np.pi)
-    width = hysteresis / (2 * np.pi)
-    upper = np.floor(shifted - width)  # well index if θ is read as low as it could be
-    lower = np.floor(shifted + width)  # … and as high
-    candidates = np.flatnonzero((np.diff(upper) != 0) | (np.diff(lower) != 0)) + 1
-    well = float(np.floor(shifted[0]))
-    times: list[float] = []
-    directions: list[int] = []
-    for index in candidates:
-        if upper[index] > well:  # clearly beyond the top, going up
-            steps = int(upper[index] - well)
-            times.extend([float(t[index])] * steps)
-            directions.extend([1] * steps)
-            well = float(upper[index])
-        elif lower[index] < well:
-            steps = int(well - lower[index])
-            times.extend([float(t[index])] * steps)
-            directions.extend([-1] * steps)
-            well = float(lower[index])
-    return Passes(np.asarray(times), np.asarray(directions, dtype=int))
+    counter = TopPassCounter(hysteresis)
+    indices, directions = counter.feed(theta)
+    return Passes(np.asarray(t, dtype=float)[indices], directions)
+
+
+class TopPassCounter:
+    """The Schmitt trigger of `passes_over_top`, fed in pieces (a live session's batches):
+    `well` is the well θ was last clearly in, from the first sample's."""
+
+    def __init__(self, hysteresis: float) -> None:
+        self.width = hysteresis / (2 * np.pi)
+        self.well: int | None = None
+        self.first_well: int | None = None
+
+    def feed(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(indices into `theta`, directions) of the passes in this piece; one index repeats
+        when a sample is more than one well on."""
+        shifted = (np.asarray(theta, dtype=float) + np.pi) / (2 * np.pi)
+        if len(shifted) == 0:
+            return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+        if self.well is None:
+            self.well = self.first_well = int(np.floor(shifted[0]))
+        upper = np.floor(shifted - self.width)  # well index if θ is read as low as it could be
+        lower = np.floor(shifted + self.width)  # … and as high
+        # Only where a reading changes can the well change (the piece's first sample compared
+        # with the well it starts in).
+        before_upper = np.concatenate(([self.well], upper[:-1]))
+        before_lower = np.concatenate(([self.well], lower[:-1]))
+        candidates = np.flatnonzero((upper != before_upper) | (lower != before_lower))
+        indices: list[int] = []
+        directions: list[int] = []
+        well = self.well
+        for index in candidates:
+            if upper[index] > well:  # clearly beyond the top, going up
+                steps = int(upper[index]) - well
+                directions.extend([1] * steps)
+            elif lower[index] < well:
+                steps = well - int(lower[index])
+                directions.extend([-1] * steps)
+            else:
+                continue
+            indices.extend([int(index)] * steps)
+            well = int(upper[index]) if upper[index] > well else int(lower[index])
+        self.well = well
+        return np.asarray(indices, dtype=int), np.asarray(directions, dtype=int)
 
 
 def rotation_stats(

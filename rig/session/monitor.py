@@ -12,6 +12,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rig.analysis.rotation import TopPassCounter
+from rig.analysis.settings import AnalysisSettings
+
+# How far past the upright the angle must be for a pass over the top to count (far beyond the
+# encoder's noise: a 10-bit count is 0.006 rad): the analysis's own, so both count alike.
+TOP_HYSTERESIS_RAD: float = AnalysisSettings.model_fields["top_hysteresis"].default
 RATE_WINDOW_S = 2.0  # rates and duty are measured over this much of the most recent data
 # Consecutive relay samples further apart than this leave the time between them unseen: a
 # gap in the data is not evidence that the relay held still [session s].
@@ -64,8 +70,7 @@ class _RateWindow:
 
 @dataclass
 class _AngleTracker:
-    top_index_start: int | None = None
-    top_index: int = 0
+    passes: TopPassCounter = field(default_factory=lambda: TopPassCounter(TOP_HYSTERESIS_RAD))
     rotations: int = 0
     switching_level: int | None = None
     last_relay_sample_s: float | None = None
@@ -110,13 +115,10 @@ class SessionMonitor:
 
     def _track_rotations(self, angle_rad: np.ndarray) -> None:
         tracker = self._tracker
-        # The top is at ±π; this index changes by one at each pass over the top.
-        top = np.floor((angle_rad + math.pi) / (2 * math.pi)).astype(np.int64)
-        if tracker.top_index_start is None:
-            tracker.top_index_start = tracker.top_index = int(top[0])
-        steps = np.diff(np.concatenate([[tracker.top_index], top]))
-        tracker.rotations += int(np.abs(steps).sum())
-        tracker.top_index = int(top[-1])
+        # The top is at ±π; a pass counts once the angle is clearly past it, so the encoder's
+        # noise while the pendulum hovers upright is not counted as passes.
+        _, directions = tracker.passes.feed(angle_rad)
+        tracker.rotations += len(directions)
         self._angle_deg = math.degrees(math.remainder(float(angle_rad[-1]), 2 * math.pi))
 
     def _track_switching(self, time_s: np.ndarray, switching: np.ndarray) -> None:
@@ -171,14 +173,15 @@ class SessionMonitor:
             tracker = self._tracker
             on = sum(item[1] for item in tracker.switching_window)
             total = sum(item[2] for item in tracker.switching_window)
-            start = tracker.top_index_start
+            passes = tracker.passes
             times = [t for t in (self._angle.last_time_s, self._laser.last_time_s) if t == t]
             return MonitorSnapshot(
                 angle=StreamFigures(**vars(self._angle)),
                 laser=StreamFigures(**vars(self._laser)),
                 angle_deg=self._angle_deg,
                 rotations=tracker.rotations,
-                net_rotations=0 if start is None else tracker.top_index - start,
+                net_rotations=0 if passes.well is None or passes.first_well is None
+                else passes.well - passes.first_well,
                 displacement_mm=self._displacement_mm,
                 relay_duty=on / total if total else math.nan,
                 switching_level=tracker.switching_level or 0,

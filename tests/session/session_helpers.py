@@ -12,7 +12,9 @@ from typing import Any
 
 import numpy as np
 
+from rig.analysis.rotation import passes_over_top
 from rig.session.config import SessionConfig, load_session_config
+from rig.session.monitor import TOP_HYSTERESIS_RAD
 from rig.session.runner import SessionResult, SessionRunner
 from rig.session_data import SessionData
 
@@ -176,10 +178,11 @@ def event_kinds(data: SessionData) -> list[str]:
 
 
 def true_rotations(data: SessionData, twin_truth: Any) -> int:
-    """Passes over the top of the twin's true angle at the samples that were recorded."""
+    """Passes over the top of the twin's true angle at the samples that were recorded, with
+    the hysteresis the live count uses (a pendulum hovering upright is not passing over)."""
     assert data.angle is not None
     truth = twin_truth.encoder
     this_boot = truth["t_sample"] >= twin_truth.encoder_boots[-1]
     sent = milliseconds(truth["device_time_s"][this_boot])
     theta = truth["theta"][this_boot][np.isin(sent, milliseconds(data.angle.device_time))]
-    return int(np.abs(np.diff(np.floor((theta + np.pi) / (2 * np.pi)))).sum())
+    return len(passes_over_top(np.arange(len(theta)), theta, TOP_HYSTERESIS_RAD).times)
