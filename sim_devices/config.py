@@ -33,6 +33,13 @@ class PlantConfig(StrictModel):
     supply_voltage_v: float | None = Field(
         None, ge=0, le=60, description="override of the supply amplitude Vs [V]"
     )
+    mains_frequency_hz: float | None = Field(
+        None,
+        gt=1,
+        le=1000,
+        description="override of the mains frequency [Hz]: a real grid runs up to about 0.2 Hz"
+        " off nominal, and nothing on the rig measures it",
+    )
     initial_state: tuple[float, float, float, float, float] | None = Field(
         None,
         description="(y [m], ẏ [m/s], θ [rad], θ̇ [rad/s], i [A]) at t = 0; none: hanging at rest",

@@ -34,13 +34,15 @@ class TwinTruth:
 
 
 def plant_model(config: PlantConfig) -> RigModel:
-    """The simulated rig: its parameters, the supply override, then the added effects."""
+    """The simulated rig: its parameters, the supply overrides, then the added effects."""
     from rig.identify.effects import parse_effect_spec  # the library is only needed here
 
     rig = RigConfig() if config.rig_config is None else load_rig_config(config.rig_config)
     model = RigModel.from_config(rig)
     if config.supply_voltage_v is not None:
         model = model.with_voltage(config.supply_voltage_v)
+    if config.mains_frequency_hz is not None:
+        model = model.with_values({"supply.frequency": config.mains_frequency_hz})
     for spec in config.effects:
         effect, values = parse_effect_spec(spec)
         model = effect.apply(model, values)

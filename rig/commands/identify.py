@@ -55,6 +55,10 @@ def identify(
     point_rate: Annotated[float | None, typer.Option(
         help="the switching waveform's point rate [points/s], to place its edges exactly")]
         = None,
+    clock: Annotated[str, typer.Option(
+        help="sample times: 'refit' (the clock fitted offline over each whole session, from "
+        "the stored device and receive times) or 'recorded' (the online fit's, which wanders "
+        "while it warms up: a residual no model term has)")] = "refit",
 ) -> None:
     """Identify a model from sessions of one experiment and write DIR/report.md and
     DIR/report.json (parameters with standard errors, effects added, errors before and
@@ -70,13 +74,16 @@ def identify(
 
         if experiment not in ("free-decay", "free-vibration", "driven"):
             raise ValueError(f"--experiment must be one of {EXPERIMENT_HELP}")
+        if clock not in ("refit", "recorded"):
+            raise ValueError(f"--clock must be 'refit' or 'recorded', got {clock!r}")
         config = load_rig_config(rig) if rig is not None else None
         chosen = load_toml_config(settings, IdentifySettings) if settings else IdentifySettings()
         loaded = []
         for path, name in zip(sessions, session_names(sessions), strict=True):
             if not path.exists():
                 raise FileNotFoundError(f"{path}: no such session")
-            loaded.append((name, read_session(path)))
+            loaded.append((name, read_session(path, clock="refit" if clock == "refit"
+                                              else "recorded")))
         with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
                       console=console, transient=True) as progress:
             task = progress.add_task("preparing", total=None)

@@ -12,7 +12,11 @@ hold on the data:
 with ÿ, θ̇, θ̈ from Savitzky–Golay derivatives. Both sides are passed through the same filter,
 so the 100 Hz ripple of the force is compared like with like. The residual is linear in the
 forces, so the least squares is smooth where multiple shooting from a poor start is not; a
-grid over the mains phase (the cost is periodic in it) picks the basin."""
+grid over the mains phase (the cost is periodic in it) picks the basin.
+
+The mains frequency of a session is rarely the nominal one: over the session the phase that
+fits best then drifts, 2π·Δf per second. The same grid, scored second by second, gives that
+local phase along the session; the slope of a line through it is Δf (`mains_drift`)."""
 
 from __future__ import annotations
 
@@ -33,6 +37,13 @@ from rig.model.terms import TERM_FUNCTION_TYPE
 
 SUBSTEP = 5e-4  # [s] RK4 step of the current between samples (L/R is a few ms)
 FILTER_SPAN = 0.04  # [s] Savitzky–Golay window of the derivatives
+# [s] stretches scored for the local mains phase. Seen modulo π every PHASE_CHUNK_S, a drift
+# is unambiguous within ±1/(2·PHASE_CHUNK_S) Hz; searched within half that, beyond what a
+# grid ever runs off nominal (±0.2 Hz).
+PHASE_CHUNK_S = 0.5
+MAX_DRIFT_HZ = 0.5
+DRIFT_STEPS_PER_PEAK = 10  # the search's steps across the periodogram's peak
+MIN_PHASE_CHUNKS = 3
 
 
 @njit(types.float64(TERM_FUNCTION_TYPE, types.float64[::1], types.float64, types.float64,
@@ -153,7 +164,9 @@ def initial_parameters(study: Study, point: Point, params: ParameterVector,
     other value kept). Runs without both signals, or not among `sessions`, are skipped;
     nothing changes if none is left. `zeros` False: the laser zeros are kept as they are.
     The mains phase (each session's own): the cost on a grid of `phases` (1: from where it
-    is), then least squares from the `refined` best of each session."""
+    is), then least squares from the `refined` best of each session. A session's own mains
+    frequency: first held, then moved by the drift of the local phase along the session at
+    that estimate (`mains_drift`), then everything fitted again from there."""
     usable = [k for k, run in enumerate(study.runs)
               if {"angle", "displacement"} <= set(run.signals)
               and (sessions is None or k in sessions)]
@@ -182,31 +195,72 @@ def initial_parameters(study: Study, point: Point, params: ParameterVector,
         return np.concatenate(pieces(u))
 
     start = np.concatenate([sub.values(point), zero_values])
-    # Where each usable session's own mains phase sits in x (its equation sees only it).
-    phase_index = {f.run: j for j, f in enumerate(dynamic)
-                   if f.per_session and f.model_name == "supply.phase" and f.run in usable}
-    starts = [start]
-    if phase_index and phases > 1:
-        grid = np.linspace(-math.pi, math.pi, phases, endpoint=False)
-        costs = np.empty((len(grid), len(usable)))
-        for g, phase in enumerate(grid):
-            s = start.copy()
+    # Where each usable session's own mains phase and frequency sit in x (its equation sees
+    # only them).
+    def index_of(name: str) -> dict[int, int]:
+        return {f.run: j for j, f in enumerate(dynamic)
+                if f.per_session and f.model_name == name and f.run in usable}
+
+    phase_index, frequency_index = index_of("supply.phase"), index_of("supply.frequency")
+    grid = np.linspace(-math.pi, math.pi, phases, endpoint=False)
+
+    def scored(at: np.ndarray) -> list[list[np.ndarray]]:
+        """Each grid phase's residual pieces, the other values at `at`."""
+        out = []
+        for phase in grid:
+            s = at.copy()
             s[list(phase_index.values())] = phase
-            costs[g] = [float(np.sum(piece**2)) for piece in pieces(s / scale)]
-        ranked = {j: np.argsort(costs[:, usable.index(k)]) for k, j in phase_index.items()}
-        starts = []
-        for rank in range(refined):
-            s = start.copy()
-            for j, order in ranked.items():
-                s[j] = grid[order[rank]]
-            starts.append(s)
-    best, best_cost = start, math.inf
-    for s in starts:
-        fit = least_squares(residual, np.clip(s, lower, upper) / scale,
-                            bounds=(lower / scale, upper / scale), x_scale="jac",
-                            max_nfev=40)
-        if fit.cost < best_cost:
-            best, best_cost = fit.x * scale, fit.cost
+            out.append(pieces(s / scale))
+        return out
+
+    def solve(start: np.ndarray, active: np.ndarray, from_grid: bool) -> np.ndarray:
+        """Least squares of the `active` entries from `start` (`from_grid`: from the
+        `refined` best grid phases of each session)."""
+        starts = [start]
+        if from_grid:
+            costs = np.array([[float(np.sum(piece**2)) for piece in r]
+                              for r in scored(start)])
+            ranked = {j: np.argsort(costs[:, usable.index(k)]) for k, j in phase_index.items()}
+            starts = []
+            for rank in range(refined):
+                s = start.copy()
+                for j, order in ranked.items():
+                    s[j] = grid[order[rank]]
+                starts.append(s)
+        best, best_cost = start, math.inf
+        for s in starts:
+            u = np.clip(s, lower, upper) / scale
+
+            def partial(v: np.ndarray, u: np.ndarray = u) -> np.ndarray:
+                moved = u.copy()
+                moved[active] = v
+                return residual(moved)
+
+            fit = least_squares(partial, u[active], x_scale="jac", max_nfev=40,
+                                bounds=(lower[active] / scale[active],
+                                        upper[active] / scale[active]))
+            if fit.cost < best_cost:
+                best, best_cost = u * scale, fit.cost
+                best[active] = fit.x * scale[active]
+        return best
+
+    everything = np.arange(len(start))
+    on_grid = bool(phase_index) and phases > 1
+    if frequency_index and on_grid:
+        # The frequencies held at first: with the others near, the local phases are clear
+        # enough to tell how far each session's mains is off, and where its phase starts.
+        start = solve(start, np.setdiff1d(everything, list(frequency_index.values())), True)
+        residuals = scored(start)
+        for k, j in frequency_index.items():
+            if k in phase_index:
+                e = usable.index(k)
+                drift, start[phase_index[k]] = mains_drift(
+                    equations[e].t, [r[e] for r in residuals], grid)
+                start[j] += drift
+        # Then the mains alone: the rest hardly moves, and the fits after refine it all.
+        everything = np.array([*phase_index.values(), *frequency_index.values()])
+        on_grid = False
+    best = solve(start, everything, on_grid)
     for j in phase_index.values():
         best[j] = (best[j] + math.pi) % (2 * math.pi) - math.pi
 
@@ -216,3 +270,38 @@ def initial_parameters(study: Study, point: Point, params: ParameterVector,
     offsets = moved.offsets.copy()
     offsets[usable, 1] = best[len(dynamic):]
     return replace(moved, offsets=offsets)
+
+
+def mains_drift(t: np.ndarray, residuals: Sequence[np.ndarray], grid: np.ndarray
+                ) -> tuple[float, float]:
+    """How far the mains frequency is from the model's [Hz], and the mains phase at t = 0
+    with that corrected, from one session's equation error at each mains phase of `grid`
+    (`residuals`, on times `t`). In each PHASE_CHUNK_S stretch the phase that fits best, φ_j
+    (the cost's π-periodic harmonic, so between grid points too), moves as φ0 + 2π·Δf·t: Δf
+    is where S(Δf) = Σ w_j exp(2i(φ_j − 2π·Δf·t_j)) peaks, w_j how clearly stretch j prefers
+    its phase (a periodogram of the local phases: no unwrapping, so a stretch that errs
+    cannot throw the rest off), and φ0 = arg S / 2. (0, the grid's best phase) when too few
+    stretches tell."""
+    chunk = ((t - t[0]) // PHASE_CHUNK_S).astype(np.int64)
+    count = int(chunk[-1]) + 1
+    whole = np.array([float(np.sum(r**2)) for r in residuals])
+    if count < MIN_PHASE_CHUNKS:
+        return 0.0, float(grid[np.argmin(whole)])
+    costs = np.array([np.bincount(chunk, weights=r**2, minlength=count) for r in residuals])
+    # The minimum of c0 + a cos 2φ + b sin 2φ is where exp(2iφ) = −(a + ib)/|a + ib|.
+    harmonic = -(costs.T @ np.exp(2j * grid))
+    centres = np.bincount(chunk, weights=t, minlength=count) / np.bincount(chunk,
+                                                                          minlength=count)
+
+    def periodogram(drifts: np.ndarray) -> np.ndarray:
+        return np.exp(-4j * math.pi * np.outer(drifts, centres)) @ harmonic
+
+    span = centres[-1] - centres[0]
+    drifts = np.arange(-MAX_DRIFT_HZ, MAX_DRIFT_HZ, 1.0 / (DRIFT_STEPS_PER_PEAK * 2 * span))
+    power = np.abs(periodogram(drifts))
+    peak = int(np.argmax(power))
+    drift = float(drifts[peak])
+    if 0 < peak < len(drifts) - 1:  # between grid points: the parabola through three
+        left, middle, right = power[peak - 1 : peak + 2]
+        drift += 0.5 * (left - right) / (left - 2 * middle + right) * (drifts[1] - drifts[0])
+    return drift, float(0.5 * np.angle(periodogram(np.array([drift]))[0]))

@@ -9,7 +9,9 @@
   from the config (free vibration only tells k/M).
 - driven: the coupled rig under switching. Fits what model.md says is unknown about the
   solenoid and circuit (R, A, s0) and each session's own mains phase at its t = 0 (a
-  recording starts anywhere in the mains cycle).
+  recording starts anywhere in the mains cycle) and mains frequency (the grid's is within
+  about 0.1 Hz of nominal and wanders over minutes; 0.03 Hz off turns the phase by 1.5 rad
+  over 8 s, more than the fit can absorb).
 Every experiment also fits each session's sensor offsets (the encoder's zero is wherever its
 magnet sits; the laser's zero is wherever it was set), and each window's initial state."""
 
@@ -32,8 +34,21 @@ DEFAULT_FREE = {
     "driven": ("solenoid.a",),
 }
 # Values each session has its own of, fitted per session: the mains phase at the session's
-# t = 0 (a recording starts anywhere in the mains cycle, so two sessions never share it).
-PER_SESSION = {"free-decay": (), "free-vibration": (), "driven": ("supply.phase",)}
+# t = 0 (a recording starts anywhere in the mains cycle, so two sessions never share it) and
+# the mains frequency (the grid's, on the session's clock, during that session).
+PER_SESSION = {"free-decay": (), "free-vibration": (),
+               "driven": ("supply.phase", "supply.frequency")}
+# The mains frequency turns the phase by 2π·Δf·t: its finite-difference step is the one that
+# turns it by this much at the session's end (a step relative to 50 Hz would turn it by
+# radians).
+MAINS_PHASE_STEP = 1e-3  # [rad]
+
+
+def session_step(name: str, duration_s: float) -> float:
+    """The finite-difference step of a session's own `name` over `duration_s` (0: relative)."""
+    if name == "supply.frequency":
+        return MAINS_PHASE_STEP / (2 * math.pi * max(duration_s, 1e-3))
+    return 0.0
 PLAIN_FREE = ("gravity.g", "viscous_theta.c", "coulomb.sigma_theta")
 # Without mains the solution is smooth between friction events: longer steps are as exact.
 FREE_TOLERANCES = Tolerances(rtol=1e-8, atol=1e-9, max_step=0.01)

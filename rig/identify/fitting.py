@@ -45,6 +45,7 @@ class FreeParameter:
     periodic: bool = False
     run: int = -1  # offsets and a session's own values: the session
     signal: str = ""  # offsets: the signal
+    step: float = 0.0  # the finite-difference step when a relative one would be too coarse
 
     @property
     def per_session(self) -> bool:
@@ -57,8 +58,10 @@ class FreeParameter:
 
 
 def model_parameter(model: RigModel, name: str, scale: float | None = None,
-                    session: tuple[int, str] | None = None) -> FreeParameter:
-    """A model value to fit; `session` (run index, name): that session's own value."""
+                    session: tuple[int, str] | None = None, step: float = 0.0
+                    ) -> FreeParameter:
+    """A model value to fit; `session` (run index, name): that session's own value; `step`:
+    its finite-difference step (0: relative to its size)."""
     table = model.parameters
     if name not in table:
         raise KeyError(f"unknown model parameter {name!r}; known: {sorted(table)}")
@@ -79,7 +82,7 @@ def model_parameter(model: RigModel, name: str, scale: float | None = None,
         raise ValueError(f"{name} re-measures the simulation: it cannot be a session's own")
     run, label = (session[0], f"{name}[{session[1]}]") if session is not None else (-1, name)
     return FreeParameter(label, kind, parameter.unit, parameter.lower, parameter.upper,
-                         float(scale), periodic, run=run)
+                         float(scale), periodic, run=run, step=step)
 
 
 def offset_parameter(run: int, run_name: str, signal: str, scale: float) -> FreeParameter:
@@ -234,7 +237,7 @@ class Problem:
                     lo, hi = ev.segments(window)[position]
                     columns[k][lo:hi, j] = 1.0 / ev.sigma[free.signal]
                 continue
-            h = RELATIVE_STEP * max(abs(x[j]), free.scale)
+            h = free.step or RELATIVE_STEP * max(abs(x[j]), free.scale)
             if x[j] + h > free.upper and not free.periodic:
                 h = -h
             shifted = x.copy()

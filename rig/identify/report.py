@@ -244,6 +244,16 @@ def _fmt(value: float) -> str:
     return f"{value:.4g}" if isinstance(value, float) and math.isfinite(value) else str(value)
 
 
+def _fmt_estimate(value: float, stderr: float) -> str:
+    """A fitted value with the digits its standard error supports (two of the error's), at
+    least four significant: a mains frequency of 49.962087 ± 0.000056 Hz must not read
+    49.96."""
+    if not (math.isfinite(value) and math.isfinite(stderr) and stderr > 0 and value != 0):
+        return _fmt(value)
+    digits = math.floor(math.log10(abs(value))) - math.floor(math.log10(stderr)) + 2
+    return f"{value:.{max(4, min(digits, 12))}g}"
+
+
 def _error_rows(document: dict[str, Any]) -> list[str]:
     rows = ["| figure | fit, before | fit, after | held-out, before | held-out, after |",
             "|---|---|---|---|---|"]
@@ -268,8 +278,8 @@ def markdown(document: dict[str, Any], plots: list[Path]) -> str:
     lines += ["## Parameters", "", "| parameter | value | standard error | unit |",
               "|---|---|---|---|"]
     for name, entry in document["parameters"].items():
-        lines.append(f"| {name} | {_fmt(entry['value'])} | {_fmt(entry['stderr'])} | "
-                     f"{entry['unit']} |")
+        lines.append(f"| {name} | {_fmt_estimate(entry['value'], entry['stderr'])} | "
+                     f"{_fmt(entry['stderr'])} | {entry['unit']} |")
     lines += ["", f"Uncertainties: {document['uncertainty_method']}.", ""]
     strong = document["correlations"]["strong"]
     if strong:
@@ -282,8 +292,8 @@ def markdown(document: dict[str, Any], plots: list[Path]) -> str:
         lines += [f"- **{effect['name']}** ({effect['category']}): {effect['description']}."
                   + (f" Form found: {effect['form']}." if "form" in effect else "")]
         for name, entry in effect["parameters"].items():
-            lines.append(f"  - {name} = {_fmt(entry['value'])} ± {_fmt(entry['stderr'])} "
-                         f"{entry['unit']}")
+            lines.append(f"  - {name} = {_fmt_estimate(entry['value'], entry['stderr'])} ± "
+                         f"{_fmt(entry['stderr'])} {entry['unit']}")
     lines += ["", "## The loop", ""]
     for number, round_ in enumerate(document["rounds"], start=1):
         lines += [f"### Round {number} ({round_['seconds']:.1f} s)", "",

@@ -18,7 +18,7 @@ import numpy as np
 from rig.config.rig import RigConfig
 from rig.identify.effects import Effect, SignalRanges, effects_for, is_dynamics
 from rig.identify.evaluation import OFFSET_COLUMN, STATE_OF_SIGNAL, Evaluator, Point
-from rig.identify.experiments import Setup, make_setup
+from rig.identify.experiments import Setup, make_setup, session_step
 from rig.identify.fitting import (
     FreeParameter,
     ParameterVector,
@@ -78,7 +78,8 @@ class Study:
                            ) -> list[FreeParameter]:
         """Each session's own model values (`Setup.per_session`), for the same sessions as
         `offset_parameters`."""
-        return [model_parameter(model, name, session=(k, self.runs[k].name))
+        return [model_parameter(model, name, session=(k, self.runs[k].name),
+                                step=session_step(name, self.runs[k].end))
                 for k in self.session_runs(heldout) for name in self.setup.per_session]
 
     def nuisance_parameters(self, model: RigModel, heldout: bool = False

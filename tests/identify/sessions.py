@@ -189,16 +189,26 @@ def session_phase(model: RigModel, k: int) -> float:
     return float(np.angle(np.exp(1j * (model.values["supply.phase"] + 2.3 * k))))
 
 
+def session_model(model: RigModel, k: int, volts: float, mains_hz: float | None = None
+                  ) -> RigModel:
+    """The model as driven session k ran: its supply voltage, its own mains phase
+    (`session_phase`) and, if given, its mains frequency."""
+    values = {"supply.voltage": volts, "supply.phase": session_phase(model, k)}
+    if mains_hz is not None:
+        values["supply.frequency"] = mains_hz
+    return model.with_values(values)
+
+
 def driven_sessions(model: RigModel, volts: tuple[float, ...], duration: float,
-                    directory: Path, seed: int) -> list[tuple[str, SessionData, object]]:
-    """One recorded session per supply voltage, each at its own mains phase
-    (`session_phase`; the voltage and the point rate in the session metadata, as a recording
-    would carry them)."""
+                    directory: Path, seed: int, mains_hz: tuple[float, ...] | None = None
+                    ) -> list[tuple[str, SessionData, object]]:
+    """One recorded session per supply voltage, each as `session_model` runs it (the
+    voltage and the point rate in the session metadata, as a recording would carry them;
+    the mains frequency, as on a real rig, nowhere)."""
     out = []
     for k, volts_k in enumerate(volts):
         wave = switching(duration, seed + k)
-        data = record(model.with_values({"supply.voltage": volts_k,
-                                         "supply.phase": session_phase(model, k)}),
+        data = record(session_model(model, k, volts_k, mains_hz[k] if mains_hz else None),
                       wave, duration, DRIVEN_INSTRUMENTS, flick=5.0, seed=seed + k)
         data.metadata["supply_voltage_v"] = repr(volts_k)
         data.metadata["waveform_point_rate_hz"] = repr(POINT_RATE)

@@ -3,9 +3,13 @@ superset model's equivalence with the model built through the term interface."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+import pytest
 
 from rig.identify import LIBRARY, Instruments, identify, record
+from rig.identify.equation_error import mains_drift
 from rig.identify.evaluation import Point
 from rig.identify.loop import final_model
 from rig.identify.measured import (
@@ -89,6 +93,25 @@ def test_bartlett_long_run_is_its_definition() -> None:
             expected += (1.0 - lag / (lags + 1.0)) * (cross + cross.T)
         np.testing.assert_allclose(bartlett_long_run(scores, lags), expected,
                                    rtol=1e-10, atol=1e-12 * np.abs(expected).max())
+
+
+@pytest.mark.parametrize("drift_hz", [-0.37, -0.061, 0.0, 0.143, 0.42])
+def test_the_mains_drift_is_read_off_the_local_phases(drift_hz: float) -> None:
+    """Equation errors whose best phase moves as φ0 + 2π·Δf·t (modulo π, as the pull sees
+    it), with noise and three seconds that point anywhere: Δf and φ0 come back, well inside
+    the basin of the least squares that refines them (±π/4 at the session's ends)."""
+    rng = np.random.default_rng(3)
+    grid = np.linspace(-math.pi, math.pi, 12, endpoint=False)
+    t = np.arange(0.0, 20.0, 1e-3)
+    phase0 = 0.9
+    local = phase0 + 2 * math.pi * drift_hz * t
+    for second in (3, 11, 17):  # stretches that prefer a phase of their own
+        local[(t >= second) & (t < second + 1)] = rng.uniform(0, math.pi)
+    residuals = [np.sqrt(1.2 - np.cos(2 * (g - local)) + 0.3 * rng.random(len(t)))
+                 for g in grid]
+    drift, phase = mains_drift(t, residuals, grid)
+    assert abs(drift - drift_hz) < 2e-3
+    assert abs(math.remainder(phase - phase0, math.pi)) < 0.2
 
 
 def test_least_squares_with_nuisance_blocks_matches_ordinary_least_squares() -> None:
@@ -204,3 +227,16 @@ def test_the_model_built_through_the_term_interface_predicts_like_the_superset()
     assert expected is not None and actual is not None
     assert max(float(np.max(np.abs(e - a))) for e, a in zip(expected, actual,
                                                              strict=True)) < 1e-6
+
+
+@pytest.mark.parametrize(("value", "stderr", "shown"), [
+    (49.9620872111266, 5.6e-05, "49.962087"),  # a mains frequency: its digits matter
+    (0.0003039532941999756, 1.764e-08, "0.000303953"),
+    (0.004539, 1.31e-05, "0.004539"),  # never fewer than four significant digits
+    (4.955e-08, 5.343e-08, "4.955e-08"),
+    (1.5, float("nan"), "1.5"),
+])
+def test_a_fitted_value_is_shown_to_the_digits_its_error_supports(value, stderr, shown) -> None:
+    from rig.identify.report import _fmt_estimate
+
+    assert _fmt_estimate(value, stderr) == shown

@@ -55,6 +55,18 @@ def test_a_saturated_solenoid_moves_the_support_as_the_model_predicts() -> None:
     assert np.abs(states[:, 2] - with_effect.theta).max() < 1e-6  # [rad]
 
 
+def test_the_plant_runs_on_the_mains_frequency_it_is_given() -> None:
+    config = PlantConfig(supply_voltage_v=18.0, mains_frequency_hz=49.9)
+    model = plant_model(config)
+    waveform = SwitchingWaveform(np.r_[np.ones(30), np.zeros(70)], 400.0)
+    grid, states = _run(_plant(model, config), waveform)
+    off_nominal = simulate(model, waveform, DURATION, sample_times=grid)
+    nominal = simulate(model.with_values({"supply.frequency": 50.0}), waveform, DURATION,
+                       sample_times=grid)
+    assert np.abs(off_nominal.y - nominal.y).max() > 1e-5  # [m] the grid's 0.1 Hz shows
+    assert np.abs(states[:, 0] - off_nominal.y).max() < 1e-7
+
+
 def test_a_late_relay_switches_the_plant_as_the_model_predicts() -> None:
     """A relay that conducts 1.7 ms after it is commanded, the plant stepped so that every
     commanded closing falls 0.5 ms before the end of a step (its conduction in the next one:
