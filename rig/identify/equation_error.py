@@ -244,12 +244,12 @@ def initial_parameters(study: Study, point: Point, params: ParameterVector,
                 best[active] = fit.x * scale[active]
         return best
 
-    everything = np.arange(len(start))
+    active = np.arange(len(start))
     on_grid = bool(phase_index) and phases > 1
     if frequency_index and on_grid:
         # The frequencies held at first: with the others near, the local phases are clear
         # enough to tell how far each session's mains is off, and where its phase starts.
-        start = solve(start, np.setdiff1d(everything, list(frequency_index.values())), True)
+        start = solve(start, np.setdiff1d(active, list(frequency_index.values())), True)
         residuals = scored(start)
         for k, j in frequency_index.items():
             if k in phase_index:
@@ -258,9 +258,9 @@ def initial_parameters(study: Study, point: Point, params: ParameterVector,
                     equations[e].t, [r[e] for r in residuals], grid)
                 start[j] += drift
         # Then the mains alone: the rest hardly moves, and the fits after refine it all.
-        everything = np.array([*phase_index.values(), *frequency_index.values()])
+        active = np.array([*phase_index.values(), *frequency_index.values()])
         on_grid = False
-    best = solve(start, everything, on_grid)
+    best = solve(start, active, on_grid)
     for j in phase_index.values():
         best[j] = (best[j] + math.pi) % (2 * math.pi) - math.pi
 
