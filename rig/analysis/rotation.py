@@ -43,6 +43,11 @@ class TopPassCounter:
         self.well: int | None = None
         self.first_well: int | None = None
 
+    @property
+    def net(self) -> int:
+        """Passes one way less passes the other so far."""
+        return 0 if self.well is None or self.first_well is None else self.well - self.first_well
+
     def feed(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(indices into `theta`, directions) of the passes in this piece; one index repeats
         when a sample is more than one well on."""
@@ -63,15 +68,14 @@ class TopPassCounter:
         well = self.well
         for index in candidates:
             if upper[index] > well:  # clearly beyond the top, going up
-                steps = int(upper[index]) - well
-                directions.extend([1] * steps)
+                now = int(upper[index])
             elif lower[index] < well:
-                steps = well - int(lower[index])
-                directions.extend([-1] * steps)
+                now = int(lower[index])
             else:
                 continue
-            indices.extend([int(index)] * steps)
-            well = int(upper[index]) if upper[index] > well else int(lower[index])
+            indices.extend([int(index)] * abs(now - well))
+            directions.extend([1 if now > well else -1] * abs(now - well))
+            well = now
         self.well = well
         return np.asarray(indices, dtype=int), np.asarray(directions, dtype=int)
 

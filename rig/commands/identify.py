@@ -4,11 +4,14 @@ measured sessions, add the effects the data support, and report what is left."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated, cast
 
 import typer
 
 from rig.commands._common import console, user_errors
+
+if TYPE_CHECKING:
+    from rig.recording.reader import ClockChoice
 
 EXPERIMENT_HELP = "free-decay (support clamped), free-vibration (pendulums removed) or driven"
 
@@ -82,8 +85,7 @@ def identify(
         for path, name in zip(sessions, session_names(sessions), strict=True):
             if not path.exists():
                 raise FileNotFoundError(f"{path}: no such session")
-            loaded.append((name, read_session(path, clock="refit" if clock == "refit"
-                                              else "recorded")))
+            loaded.append((name, read_session(path, clock=cast("ClockChoice", clock))))
         with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
                       console=console, transient=True) as progress:
             task = progress.add_task("preparing", total=None)

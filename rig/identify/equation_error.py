@@ -15,8 +15,9 @@ forces, so the least squares is smooth where multiple shooting from a poor start
 grid over the mains phase (the cost is periodic in it) picks the basin.
 
 The mains frequency of a session is rarely the nominal one: over the session the phase that
-fits best then drifts, 2π·Δf per second. The same grid, scored second by second, gives that
-local phase along the session; the slope of a line through it is Δf (`mains_drift`)."""
+fits best then drifts, 2π·Δf per second. The same grid, scored half-second by half-second,
+gives that local phase along the session; Δf is the peak of a periodogram of those phases
+(`mains_drift`)."""
 
 from __future__ import annotations
 
@@ -284,9 +285,8 @@ def mains_drift(t: np.ndarray, residuals: Sequence[np.ndarray], grid: np.ndarray
     stretches tell."""
     chunk = ((t - t[0]) // PHASE_CHUNK_S).astype(np.int64)
     count = int(chunk[-1]) + 1
-    whole = np.array([float(np.sum(r**2)) for r in residuals])
     if count < MIN_PHASE_CHUNKS:
-        return 0.0, float(grid[np.argmin(whole)])
+        return 0.0, float(grid[np.argmin([float(np.sum(r**2)) for r in residuals])])
     costs = np.array([np.bincount(chunk, weights=r**2, minlength=count) for r in residuals])
     # The minimum of c0 + a cos 2φ + b sin 2φ is where exp(2iφ) = −(a + ib)/|a + ib|.
     harmonic = -(costs.T @ np.exp(2j * grid))

@@ -49,6 +49,8 @@ def session_step(name: str, duration_s: float) -> float:
     if name == "supply.frequency":
         return MAINS_PHASE_STEP / (2 * math.pi * max(duration_s, 1e-3))
     return 0.0
+
+
 PLAIN_FREE = ("gravity.g", "viscous_theta.c", "coulomb.sigma_theta")
 # Without mains the solution is smooth between friction events: longer steps are as exact.
 FREE_TOLERANCES = Tolerances(rtol=1e-8, atol=1e-9, max_step=0.01)

@@ -255,8 +255,9 @@ class Identifier:
             if self.study.setup.experiment == "driven":
                 # Nearly linear in the forces: a robust start for the effect's strength, the
                 # parameters already fitted held where the fit put them.
-                new = ParameterVector([f for f in params.free
-                                       if f.name not in set(stage.params.names)], params.ties)
+                fitted = set(stage.params.names)
+                new = ParameterVector([f for f in params.free if f.name not in fitted],
+                                      params.ties)
                 point = initial_parameters(self.study, point, new, phases=1, zeros=False)
             # The windows' states were fitted to the model without the effect: refit them
             # first (window by window, cheap) so the joint fit starts with the effect in.

@@ -133,8 +133,8 @@ def superset_model(model: RigModel, effects: tuple[Effect, ...],
 
 def initial_states(runs: list[Run], windows: list[Window], setup: Setup, offsets: np.ndarray,
                    model: RigModel, span: float) -> np.ndarray:
-    """Each window's first-guess state from local fits of its data at its start; a signal
-    at rest there (`Window.resting`) sits still at its level."""
+    """Each window's first-guess state from local fits of its data at its start (a signal
+    held still there is pinned at its level when simulated: `Evaluator.initial_state`)."""
     states = np.zeros((len(windows), 5))
     states[:, 2] = model.hanging_angle if setup.experiment != "free-vibration" else 0.0
     for w, window in enumerate(windows):
@@ -143,12 +143,9 @@ def initial_states(runs: list[Run], windows: list[Window], setup: Setup, offsets
             if signal not in run.signals:
                 continue
             position = STATE_OF_SIGNAL[signal]
-            offset_value = offsets[window.run, OFFSET_COLUMN[signal]]
-            if signal in window.resting:
-                states[w, position:position + 2] = window.resting[signal] - offset_value, 0.0
-            else:
-                states[w, position:position + 2] = local_state(
-                    run.signals[signal], window.t0, fit_span, offset_value)
+            states[w, position:position + 2] = local_state(
+                run.signals[signal], window.t0, fit_span,
+                offsets[window.run, OFFSET_COLUMN[signal]])
     return states
 
 

@@ -173,15 +173,13 @@ class SessionMonitor:
             tracker = self._tracker
             on = sum(item[1] for item in tracker.switching_window)
             total = sum(item[2] for item in tracker.switching_window)
-            passes = tracker.passes
             times = [t for t in (self._angle.last_time_s, self._laser.last_time_s) if t == t]
             return MonitorSnapshot(
                 angle=StreamFigures(**vars(self._angle)),
                 laser=StreamFigures(**vars(self._laser)),
                 angle_deg=self._angle_deg,
                 rotations=tracker.rotations,
-                net_rotations=0 if passes.well is None or passes.first_well is None
-                else passes.well - passes.first_well,
+                net_rotations=tracker.passes.net,
                 displacement_mm=self._displacement_mm,
                 relay_duty=on / total if total else math.nan,
                 switching_level=tracker.switching_level or 0,
