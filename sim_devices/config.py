@@ -4,6 +4,7 @@ open are marked UNCERTAIN in their description."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -206,6 +207,11 @@ class FaultBase(StrictModel):
     duration_s: float | None = Field(
         None, gt=0, description="how long it lasts [plant s]; none: to the end of the run"
     )
+
+    @property
+    def end_s(self) -> float:
+        """Plant time the fault is over (infinite when it lasts to the end of the run)."""
+        return self.at_s + (self.duration_s or math.inf)
 
 
 class Unplug(FaultBase):

@@ -3,7 +3,6 @@ from `TwinRig.inject` at run time; a fault injected for a time already past star
 
 from __future__ import annotations
 
-import math
 import threading
 
 from sim_devices.config import Fault
@@ -35,7 +34,7 @@ class FaultSchedule:
                 for fault in self._faults
                 if fault.device == device
                 and (kind is None or fault.kind == kind)
-                and fault.at_s <= time < fault.at_s + (fault.duration_s or math.inf)
+                and fault.at_s <= time < fault.end_s
             ]
 
     def overlapping(self, device: str, after: float, until: float) -> list[Fault]:
@@ -44,9 +43,7 @@ class FaultSchedule:
             return [
                 fault
                 for fault in self._faults
-                if fault.device == device
-                and fault.at_s <= until
-                and fault.at_s + (fault.duration_s or math.inf) > after
+                if fault.device == device and fault.at_s <= until and fault.end_s > after
             ]
 
     def starting(self, device: str, kind: str, after: float, until: float) -> list[Fault]:

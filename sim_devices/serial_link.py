@@ -76,6 +76,12 @@ class _Transmission:
     baud: int
 
 
+def _acts_on(fault: Fault, since: float, until: float) -> bool:
+    """Whether `fault` is in force during (since, until], or at `until` if the two are one."""
+    started = fault.at_s < until or fault.at_s <= since
+    return started and fault.end_s > since
+
+
 class SerialLink:
     def __init__(
         self, port: PtyPort, baud: int, rng: np.random.Generator, check_host_baud: bool = True
@@ -90,6 +96,7 @@ class SerialLink:
         self._bridge: _UsbBridge | None = None
         self._last_pump: float | None = None
         self._dropped_last_byte = False  # so a run of lost bytes never continues across reads
+        self._glitch_last = False  # so glitches on a quiet line never touch across reads
 
     @property
     def byte_time(self) -> float:
@@ -144,10 +151,22 @@ class SerialLink:
             self._bridge.buffer.clear()
 
     def pump(self, now: float, faults: list[Fault]) -> None:
-        """Deliver to the pty every byte that has reached the host by plant time `now`."""
-        pieces = self._take_transmitted(now, faults)
+        """Deliver to the pty every byte that has reached the host by plant time `now`. A
+        fault acts only on the bytes that reach the host while it is in force: the time since
+        the last pump is taken in steps that end where a fault starts or stops (a late pump
+        must not lose bytes to a Drop that began after they arrived, nor turn a glitch next to
+        a lost byte into a substitution no decoder can see)."""
         since = now if self._last_pump is None else min(self._last_pump, now)
         self._last_pump = now
+        edges = {edge for fault in faults for edge in (fault.at_s, fault.end_s)}
+        for until in [*sorted(edge for edge in edges if since < edge < now), now]:
+            in_force = [fault for fault in faults if _acts_on(fault, since, until)]
+            self._deliver(since, until, in_force)
+            since = until
+
+    def _deliver(self, since: float, now: float, faults: list[Fault]) -> None:
+        """Deliver what reached the host in (since, now], all of it under `faults`."""
+        pieces = self._take_transmitted(since, now, faults)
         if not self.port.plugged or not self.port.host_open:
             self.counters.unheard += sum(len(data) for data, _ in pieces)
             return
@@ -159,7 +178,9 @@ class SerialLink:
             self.port.write(out)
             self.counters.sent += len(out)
 
-    def _take_transmitted(self, now: float, faults: list[Fault]) -> list[tuple[bytes, int]]:
+    def _take_transmitted(
+        self, since: float, now: float, faults: list[Fault]
+    ) -> list[tuple[bytes, int]]:
         """The bytes that have reached the host by `now`, with the baud they were sent at."""
         latency = next((f for f in reversed(faults) if isinstance(f, UsbLatency)), None)
         pieces: list[tuple[bytes, int]] = []
@@ -167,7 +188,7 @@ class SerialLink:
             pieces.append((bytes(self._bridge.buffer), self._bridge.baud))  # fault over: flush
             self._bridge = None
         if latency is not None and (self._bridge is None or self._bridge.fault is not latency):
-            self._bridge = _UsbBridge(latency, now, self.baud)
+            self._bridge = _UsbBridge(latency, max(since, latency.at_s), self.baud)
         while self._uart:
             item = self._uart[0]
             sent = int(np.searchsorted(item.done, now, side="right"))
@@ -210,8 +231,7 @@ class SerialLink:
             if isinstance(fault, Drop) and data:
                 data = self._drop_runs(data, fault)
             elif isinstance(fault, Garbage):
-                end = fault.at_s + (fault.duration_s or math.inf)
-                overlap = max(0.0, min(now, end) - max(since, fault.at_s))
+                overlap = max(0.0, min(now, fault.end_s) - max(since, fault.at_s))
                 data = self._insert_glitches(data, fault, overlap)
         return bytes(data)
 
@@ -229,12 +249,13 @@ class SerialLink:
 
     def _insert_glitches(self, data: bytearray, fault: Garbage, elapsed: float) -> bytearray:
         count = int(self._rng.poisson(fault.events_per_s * elapsed))
-        if not count:
+        if not count or (not data and self._glitch_last):  # no stream byte yet to separate them
             return data
-        if len(data) < 2:  # a quiet line: one glitch on its own
+        if len(data) < 2:  # a quiet line: one glitch on its own, after what came
             places = np.array([len(data)])
         else:  # between stream bytes, at distinct places, so glitches never touch
             places = np.unique(self._rng.integers(1, len(data), count))
+        self._glitch_last = bool(places[-1] == len(data))
         for place in places[::-1]:
             burst = self._rng.integers(0, 256, fault.burst_bytes, dtype=np.uint8).tobytes()
             data[place:place] = burst

@@ -131,8 +131,8 @@ class SerialTwin(ABC):
             self.on_input(received, now)
         self.produce(now)
         # What has left the UART by the time the bytes are handed over (producing took some
-        # host time: the host must not get them a step's work late). Line faults in force at
-        # any time since the last step act on what it sends now.
+        # host time: the host must not get them a step's work late). The link applies each
+        # line fault in force since the last step to the bytes that arrived while it lasted.
         pump_at = max(now, self.clock.now())
         self.link.pump(pump_at, self.faults.overlapping(self.device, self._processed, pump_at))
         self._processed = now

@@ -61,12 +61,35 @@ def _sent(rig: TwinRig) -> dict[str, np.ndarray]:
     return {name: values[truth["sent"]] for name, values in truth.items()}
 
 
+HEAD = 30  # values of a moving support in a row: found once in what the sensor sent
+
+
+def _places(run: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    return np.flatnonzero(np.all(sliding_window_view(truth, len(run)) == run, axis=1))
+
+
 def _align(got: np.ndarray, truth: np.ndarray) -> int:
-    """Index in `truth` where the run `got` starts (30 values of a moving support are unique)."""
-    head = got[:30]
-    matches = np.flatnonzero(np.all(sliding_window_view(truth, len(head)) == head, axis=1))
+    """Index in `truth` where the run `got` starts, from its first values."""
+    matches = _places(got[:HEAD], truth)
     assert len(matches) == 1, f"{len(matches)} places match the first values"
     return int(matches[0])
+
+
+def _index_offset(
+    digits: np.ndarray, index: np.ndarray, good: np.ndarray, truth: np.ndarray
+) -> int:
+    """Row in `truth` minus the driver's sample_index, read off the first run of HEAD values
+    the driver calls good, in consecutive slots, that is found in `truth`. A fault may strike
+    before the first HEAD values are out (a loaded host can hold the twin's first send back),
+    so the run is not assumed to be the head; a run holding a wrong value is not found and is
+    passed over here, and that value is still checked against its place by the caller."""
+    clean = good & np.r_[True, np.diff(index) == 1]
+    for start in range(len(digits) - HEAD + 1):
+        if clean[start + 1 : start + HEAD].all() and good[start]:
+            matches = _places(digits[start : start + HEAD], truth)
+            if len(matches) == 1:
+                return int(matches[0]) - int(index[start])
+    raise AssertionError(f"no {HEAD} good values in a row are found in what the sensor sent")
 
 
 def _good_values_are_true(
@@ -79,7 +102,7 @@ def _good_values_are_true(
     digits = concat(batches, "digits")[first:last]
     index = concat(batches, "sample_index")[first:last]
     good = concat(batches, "flags")[first:last] == 0
-    offset = _align(digits, sent["digits"]) - index[0]
+    offset = _index_offset(digits, index, good, sent["digits"])
     counters = rig.laser.link.counters
     slack = counters.inserted + counters.dropped + 2
     ok = np.zeros(int(good.sum()), dtype=bool)

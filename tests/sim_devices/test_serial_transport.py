@@ -140,6 +140,28 @@ def test_dropped_bytes_are_counted_and_never_two_in_a_row(port: PtyPort) -> None
     assert set(steps.tolist()) == {1, 2}  # a lost byte here and there, never two together
 
 
+def test_a_fault_acts_only_on_the_bytes_that_arrive_while_it_lasts(port: PtyPort) -> None:
+    """A late pump (a loaded host) spans a fault's start or end: the bytes that reached the
+    host while it was not in force pass untouched (else a glitch could land beside a byte lost
+    to a Drop that began later: a substitution no decoder can see)."""
+    host = _open(port)
+    link = SerialLink(port, BAUD, np.random.default_rng(7))
+    sent = bytes(range(256)) * 4  # out of the UART in 89 ms
+    before = int(0.04 / BYTE_TIME)  # the bytes fully sent 40 ms after the first left
+    link.pump(0.0, [])
+    link.send(sent, at=0.0)
+    link.pump(0.1, [Drop(device="laser", at_s=0.04, probability=0.2)])
+    received = _read_all(host)
+    assert link.counters.dropped > 50 and len(received) == len(sent) - link.counters.dropped
+    assert received[:before] == sent[:before]  # nothing lost before the Drop began
+    link.send(sent, at=0.2)
+    link.pump(0.3, [Garbage(device="laser", at_s=0.0, duration_s=0.24, events_per_s=400.0)])
+    received = _read_all(host)
+    inserted = link.counters.inserted
+    assert inserted > 20 and len(received) == len(sent) + inserted
+    assert received[before + inserted :] == sent[before:]  # no glitch after the fault ended
+
+
 def test_garbage_comes_in_separate_glitches(port: PtyPort) -> None:
     host = _open(port)
     link = SerialLink(port, BAUD, np.random.default_rng(5))
@@ -158,6 +180,23 @@ def test_garbage_comes_in_separate_glitches(port: PtyPort) -> None:
     link.pump(1.0, [bursts])
     assert (link.counters.inserted - before) % 3 == 0
     assert len(_read_all(host, 0.1)) == 5000 + link.counters.inserted - before
+
+
+def test_glitches_on_a_quiet_line_never_touch(port: PtyPort) -> None:
+    """While the device sends nothing (before a stream starts), reads bring glitches one by
+    one; two in a row could form a well-formed value. A stream byte must come between."""
+    host = _open(port)
+    link = SerialLink(port, BAUD, np.random.default_rng(6))
+    glitches = Garbage(device="laser", at_s=0.0, events_per_s=2000.0)
+    for step in range(1, 40):  # quiet reads, each long enough for a glitch or more
+        link.pump(step * 0.002, [glitches])
+    link.send(b"z" * 40, at=0.08)
+    for step in range(41, 80):
+        link.pump(step * 0.002, [glitches])
+    received = np.frombuffer(_read_all(host, 0.1), dtype=np.uint8)
+    foreign = received != ord("z")
+    assert link.counters.inserted > 10 and len(received) == 40 + link.counters.inserted
+    assert not np.any(foreign[1:] & foreign[:-1])
 
 
 def test_a_host_at_the_wrong_baud_reads_noise(port: PtyPort) -> None:
