@@ -71,7 +71,10 @@ class Listener(threading.Thread):
             with contextlib.suppress(OSError):
                 self._connection.shutdown(socket.SHUT_RDWR)
                 self._connection.close()
+        with contextlib.suppress(OSError):  # closing alone does not wake a blocked accept()
+            self.server.shutdown(socket.SHUT_RDWR)
         self.server.close()
+        self.join(timeout=2.0)
 
 
 @pytest.fixture
