@@ -146,13 +146,16 @@ def test_history_older_than_kept_is_refused(model: RigModel) -> None:
 def test_paced_by_the_clock(model: RigModel) -> None:
     plant = Plant(model, PlantConfig(), PlantClock(speed=10.0))
     lead = plant.config.lead_s * plant.clock.speed
-    started = time.monotonic()
     plant.start()
     try:
+        # The rate between two readings after the start (not from before it: building and
+        # starting the plant take host time the clock may or may not count).
+        wall_0, plant_0 = time.monotonic(), plant.clock.now()
         time.sleep(0.3)
-        now, wall = plant.clock.now(), time.monotonic() - started
+        now, wall = plant.clock.now(), time.monotonic()
         wait_for(lambda: plant.horizon >= now)  # it keeps up with the clock...
         assert plant.horizon <= plant.clock.now() + lead + 2e-4  # ...and runs only lead_s ahead
     finally:
         plant.stop()
-    assert now / wall == pytest.approx(10.0, rel=0.05)  # ten plant seconds per second
+    rate = (now - plant_0) / (wall - wall_0)
+    assert rate == pytest.approx(10.0, rel=0.05)  # ten plant seconds per second
