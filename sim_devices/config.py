@@ -213,6 +213,13 @@ class FaultBase(StrictModel):
         """Plant time the fault is over (infinite when it lasts to the end of the run)."""
         return self.at_s + (self.duration_s or math.inf)
 
+    def in_force_during(self, since: float, until: float) -> bool:
+        """Whether the fault is in force at some time in (since, until], or at `until` when
+        the two are one. A fault starting at `until` is not: the bytes of (since, until] have
+        arrived before it (the serial link delivers them in steps ending at fault edges)."""
+        started = self.at_s < until or self.at_s <= since
+        return started and self.end_s > since
+
 
 class Unplug(FaultBase):
     """The cable is pulled: the port vanishes (a pty's reads fail, the generator's socket

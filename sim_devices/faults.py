@@ -38,12 +38,12 @@ class FaultSchedule:
             ]
 
     def overlapping(self, device: str, after: float, until: float) -> list[Fault]:
-        """Faults of `device` in force at some time in (after, until]."""
+        """Faults of `device` in force at some time in (after, until] (`in_force_during`)."""
         with self._lock:
             return [
                 fault
                 for fault in self._faults
-                if fault.device == device and fault.at_s <= until and fault.end_s > after
+                if fault.device == device and fault.in_force_during(after, until)
             ]
 
     def starting(self, device: str, kind: str, after: float, until: float) -> list[Fault]:

@@ -76,12 +76,6 @@ class _Transmission:
     baud: int
 
 
-def _acts_on(fault: Fault, since: float, until: float) -> bool:
-    """Whether `fault` is in force during (since, until], or at `until` if the two are one."""
-    started = fault.at_s < until or fault.at_s <= since
-    return started and fault.end_s > since
-
-
 class SerialLink:
     def __init__(
         self, port: PtyPort, baud: int, rng: np.random.Generator, check_host_baud: bool = True
@@ -160,7 +154,7 @@ class SerialLink:
         self._last_pump = now
         edges = {edge for fault in faults for edge in (fault.at_s, fault.end_s)}
         for until in [*sorted(edge for edge in edges if since < edge < now), now]:
-            in_force = [fault for fault in faults if _acts_on(fault, since, until)]
+            in_force = [fault for fault in faults if fault.in_force_during(since, until)]
             self._deliver(since, until, in_force)
             since = until
 

@@ -4,14 +4,11 @@ measured sessions, add the effects the data support, and report what is left."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, cast
+from typing import Annotated, cast, get_args
 
 import typer
 
 from rig.commands._common import console, user_errors
-
-if TYPE_CHECKING:
-    from rig.recording.reader import ClockChoice
 
 EXPERIMENT_HELP = "free-decay (support clamped), free-vibration (pendulums removed) or driven"
 
@@ -74,18 +71,19 @@ def identify(
         from rig.identify import IdentifySettings, write_report
         from rig.identify import identify as identify_sessions
         from rig.recording import read_session
+        from rig.recording.reader import ClockChoice
 
         if experiment not in ("free-decay", "free-vibration", "driven"):
             raise ValueError(f"--experiment must be one of {EXPERIMENT_HELP}")
-        if clock not in ("refit", "recorded"):
-            raise ValueError(f"--clock must be 'refit' or 'recorded', got {clock!r}")
+        if clock not in get_args(ClockChoice):
+            raise ValueError(f"--clock must be one of {get_args(ClockChoice)}, got {clock!r}")
         config = load_rig_config(rig) if rig is not None else None
         chosen = load_toml_config(settings, IdentifySettings) if settings else IdentifySettings()
         loaded = []
         for path, name in zip(sessions, session_names(sessions), strict=True):
             if not path.exists():
                 raise FileNotFoundError(f"{path}: no such session")
-            loaded.append((name, read_session(path, clock=cast("ClockChoice", clock))))
+            loaded.append((name, read_session(path, clock=cast(ClockChoice, clock))))
         with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
                       console=console, transient=True) as progress:
             task = progress.add_task("preparing", total=None)
