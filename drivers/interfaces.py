@@ -2,7 +2,7 @@
 knows its transport and bytes; the runner knows only these Protocols. Twins satisfy the same
 interfaces because the same driver classes talk to them over real transports.
 
-Time tags follow the NIDAS recipe (reference/recording.md C3): every sample carries the host
+Time tags follow the NIDAS recipe (docs/instruments.md §6): every sample carries the host
 `time.monotonic_ns()` taken right after the read that delivered its last byte, and that byte's
 index within the read, so its arrival was about `host_time_ns − (read_length − byte_offset) ·
 t_byte`. A sample can be handed out in a later batch than the read that delivered it (a

@@ -1,5 +1,5 @@
 """Which read delivered which byte of a stream, so decoded samples can be tagged with the host
-time of their read and their offset in it (NIDAS-style, reference/recording.md C3)."""
+time of their read and their offset in it (NIDAS-style, docs/instruments.md §6)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The ILD1700's bytes as the sensor produces them (devices.md 1.4-1.8), written from the
+"""The ILD1700's bytes as the sensor produces them (docs/instruments.md §2.4-2.8), written from the
 manual's facts, independently of the driver: command packets it parses, replies, the binary
 and ASCII value formats and the digits of a distance."""
 

@@ -1,12 +1,13 @@
 """The Wavetek 75 twin behind a real VISA resource: a TCP server on 127.0.0.1 that pyvisa-py
 opens as `TCPIP::127.0.0.1::<port>::SOCKET`.
 
-The grammar is the one the found manual pages describe (devices.md 4): single action letters
-(I Execute, Z Reset, J/H trigger, Y, G, XC, XH0/XH1), other commands one or two letters plus a
-number (integer, float or exponential, non-programming characters between letter and number
-ignored), quoted text to the display. Which letters set the point level, start address, sample
-frequency and output comes from the driver's command table (configs/instruments/wavetek75.toml,
-`drivers.wavetek75.config.CommandTable`), so twin and driver share one guess, marked there.
+The grammar is the one the found manual pages describe (docs/instruments.md §4): single action
+letters (I Execute, Z Reset, J/H trigger, Y, G, XC, XH0/XH1), other commands one or two letters
+plus a number (integer, float or exponential, non-programming characters between letter and
+number ignored), quoted text to the display. Which letters set the point level, start address,
+sample frequency and output comes from the driver's command table
+(configs/instruments/wavetek75.toml, `drivers.wavetek75.config.CommandTable`), so twin and
+driver share one guess, marked there.
 
 Behaviour, where the pages are silent (UNCERTAIN, the twin's assumptions):
 - `L` writes the point at the current address and advances it; the waveform is the points from

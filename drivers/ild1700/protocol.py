@@ -1,5 +1,5 @@
-"""The ILD1700's binary command protocol (devices.md 1.7-1.8): 32-bit words, each sent most
-significant byte first.
+"""The ILD1700's binary command protocol (docs/instruments.md §2.7-2.8): 32-bit words, each
+sent most significant byte first.
 
 Command: `+++\\r` `ILD1` `[cmd:16][len:16]` data…, where len = data words + 2.
 Reply: `ILD1` `[cmd|0x8000:16][len:16]` data… `  \\r\\n` (the end word is not counted in len).
@@ -25,7 +25,7 @@ _REPLY_BIT = 0x8000
 _ERROR_BIT = 0x4000
 _MAX_REPLY_LENGTH = 0x200  # words; GET_INFO, the longest known reply, has 0x70
 
-# Command words (devices.md 1.8, from the ILD1700 manual's overview and command pages).
+# Command words (docs/instruments.md §2.8, from the ILD1700 manual's overview and command pages).
 COMMANDS: dict[str, int] = {
     "GET_INFO": 0x2049,
     "GET_SETTINGS": 0x204A,
@@ -66,7 +66,7 @@ REPLY_ERRORS: dict[int, str] = {
     6: "warning for averaging type and number",
 }
 
-# Data words of the commands that take one (devices.md 1.8).
+# Data words of the commands that take one (docs/instruments.md §2.8).
 SPEED_CODES: dict[float, int] = {2500.0: 0, 1250.0: 1, 625.0: 2, 312.5: 3}  # SET_SPEED
 BAUD_CODES: dict[int, int] = {115200: 0, 57600: 1, 19200: 2, 9600: 3}  # SET_BAUDRATE
 OUTPUT_TYPE_RS422 = 2  # SET_OUTPUTTYP: 0 current 4-20 mA (factory default), 1 voltage, 2 RS422

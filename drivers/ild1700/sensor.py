@@ -1,10 +1,10 @@
 """The ILD1700 driver: commands and replies over the serial port, then the value stream.
 
-Robust order (devices.md 1.7): stop the output first (DAT_OUT_OFF), throw away what is still
-in flight, configure (output type RS422, speed, binary/ASCII, optionally laser on), then start
-the output (DAT_OUT_ON). Replies are found anywhere in the input (UNCERTAIN whether the 1700
-keeps streaming values around them), and the bytes around a reply go to the value decoder
-while streaming. One command at a time: the manual says to wait for each reply.
+Robust order (docs/instruments.md §2.7): stop the output first (DAT_OUT_OFF), throw away what
+is still in flight, configure (output type RS422, speed, binary/ASCII, optionally laser on),
+then start the output (DAT_OUT_ON). Replies are found anywhere in the input (UNCERTAIN whether
+the 1700 keeps streaming values around them), and the bytes around a reply go to the value
+decoder while streaming. One command at a time: the manual says to wait for each reply.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The ILD1700's measured-value streams, decoded (devices.md 1.4-1.6).
+"""The ILD1700's measured-value streams, decoded (docs/instruments.md §2.4-2.6).
 
 Binary (default): two bytes per value, H first, told apart by bit 7: `H = 1 D13..D7`,
 `L = 0 D6..D0`, value = ((H & 0x7F) << 7) | (L & 0x7F); 2099 goes as 90 33.
@@ -25,7 +25,7 @@ import numpy as np
 FLAG_SMR_RESERVE = 1  # below the start of the measuring range
 FLAG_EMR_RESERVE = 2  # beyond the end of the measuring range
 FLAG_SUSPECT = 3  # next to a broken value: maybe made of two halves
-# Codes >= 16369 are used as their own flag: the sensor's error values (devices.md 1.6).
+# Codes >= 16369 are used as their own flag: the sensor's error values (docs/instruments.md §2.6).
 ERROR_CODES: dict[int, str] = {
     16370: "no object detected",
     16372: "too close to sensor",

@@ -1,7 +1,7 @@
 """Configuration of the Wavetek 75 (configs/instruments/wavetek75.toml), including its command
-table. Only two pages of the remote-programming chapter were found (manual §3.31, devices.md
-section 4), so each command says whether it is confirmed by them or a guess to be checked
-against the manual's table 3.4 on the real instrument."""
+table. Only two pages of the remote-programming chapter were found (manual §3.31,
+docs/instruments.md §4), so each command says whether it is confirmed by them or a guess to be
+checked against the manual's table 3.4 on the real instrument."""
 
 from __future__ import annotations
 
@@ -46,7 +46,7 @@ _PAGES = "manual 3.31 (pp. 58-59)"
 
 
 class CommandTable(StrictModel):
-    """The letters the driver sends. Defaults: what devices.md section 4 knows."""
+    """The letters the driver sends. Defaults: what docs/instruments.md §4 knows."""
 
     execute: CommandSpec = _spec("I", True, f"{_PAGES}: action command Execute")
     reset: CommandSpec = _spec("Z", True, f"{_PAGES}: action command Reset (remote state only)")

@@ -3,7 +3,7 @@ explicit terminations.
 
 Reads: the generator answers nothing to its commands (it is not SCPI; no query is known), so
 the driver never reads after a command. This also sidesteps the pyvisa-py GPIB caveat
-(devices.md 5): a GPIB read there ends only on EOI, a byte count or a timeout, and an old
+(docs/instruments.md §5): a GPIB read there ends only on EOI, a byte count or a timeout, and an old
 instrument that does not assert EOI makes every terminated read time out. If a query is
 configured (`commands.identify_query`), set `reply_bytes` to read its reply by count on GPIB.
 

@@ -1,117 +1,49 @@
 """The thesis's regime tables 6.1-6.3 (2φ = 25°, 45°, 90°; regimes seen per switching
 frequency and supply voltage; blank cells are absent) and the scores of a regime map against
 them: per cell the Jaccard overlap |found ∩ seen| / |found ∪ seen|, averaged over the cells the
-thesis filled. The rows are /work/shared/reference/regime-tables.csv, kept here as data so the
-package does not depend on that folder (tests check the two agree)."""
+thesis filled. The tables are package data, `thesis_tables.toml` beside this module (its
+header describes the layout; docs/model.md §6 what they show)."""
 
 from __future__ import annotations
 
-import csv
-import io
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from importlib.resources import as_file, files
+from pathlib import Path
+from typing import Annotated
 
-TABLE_CSV = """\
-table,subtended_angle_deg,frequency_hz,voltage_v,regimes
-6.1,25,1.5,14,OI
-6.1,25,1.5,22,OI
-6.1,25,2,14,OI
-6.1,25,2,18,OI
-6.1,25,2,22,OI
-6.1,25,2.5,14,OI
-6.1,25,2.5,18,OI/OII
-6.1,25,2.5,22,OI
-6.1,25,3,14,OII/RI
-6.1,25,3,18,OII/TC
-6.1,25,3,22,OII/TC
-6.1,25,3.5,14,OII/RI/TC
-6.1,25,3.5,18,OII/TC
-6.1,25,3.5,22,OII/TC
-6.1,25,4,14,RI
-6.1,25,4,18,OII/TC
-6.1,25,4,22,OII/TC
-6.1,25,4.5,14,RI
-6.1,25,4.5,18,OII/TC
-6.1,25,4.5,22,OII/TC
-6.1,25,5,14,RI
-6.1,25,5,18,TC
-6.1,25,5,22,OII/TC
-6.1,25,5.5,14,RI
-6.1,25,5.5,18,TC
-6.1,25,5.5,22,OII/TC
-6.1,25,6,14,RI
-6.1,25,6,18,RI/TC
-6.1,25,6,22,TC
-6.1,25,6.5,14,RI
-6.1,25,6.5,18,TC
-6.1,25,6.5,22,TC
-6.1,25,7,14,RI
-6.1,25,7,22,TC
-6.2,45,1.5,22,OI
-6.2,45,2,14,OI
-6.2,45,2,18,OI
-6.2,45,2,22,OI
-6.2,45,2.5,14,OI
-6.2,45,2.5,18,OI/OII
-6.2,45,2.5,22,OI
-6.2,45,3,14,OII
-6.2,45,3,18,OII/TC
-6.2,45,3,22,OII/TC
-6.2,45,3.5,14,OII/RI/TC
-6.2,45,3.5,18,OII/TC
-6.2,45,3.5,22,OII/TC
-6.2,45,4,14,OII/RI
-6.2,45,4,18,OII/TC
-6.2,45,4,22,OII/TC
-6.2,45,4.5,14,OII/RI
-6.2,45,4.5,18,OII/TC
-6.2,45,4.5,22,OII/TC
-6.2,45,5,14,RI
-6.2,45,5,18,TC
-6.2,45,5,22,OII/TC
-6.2,45,5.5,14,RI
-6.2,45,5.5,18,TC
-6.2,45,5.5,22,OII/TC
-6.2,45,6,14,RI
-6.2,45,6,18,TC
-6.2,45,6,22,TC
-6.2,45,6.5,14,RI
-6.2,45,6.5,18,TC
-6.2,45,6.5,22,TC
-6.2,45,7,22,TC
-6.3,90,1.5,22,OI
-6.3,90,2,14,OI
-6.3,90,2,18,OI
-6.3,90,2,22,OI
-6.3,90,2.5,14,OI/RI
-6.3,90,2.5,18,OI/OII
-6.3,90,2.5,22,OI
-6.3,90,3,14,OII/RI
-6.3,90,3,18,OII/TC
-6.3,90,3,22,OII/TC
-6.3,90,3.5,14,OII/TC/RI
-6.3,90,3.5,18,OII/TC
-6.3,90,3.5,22,OII/TC
-6.3,90,4,14,OII/RI
-6.3,90,4,18,OII/TC
-6.3,90,4,22,OII/TC
-6.3,90,4.5,14,OII/RI
-6.3,90,4.5,18,OII/TC
-6.3,90,4.5,22,OII/TC
-6.3,90,5,14,RI
-6.3,90,5,18,TC
-6.3,90,5,22,OII/TC
-6.3,90,5.5,14,RI
-6.3,90,5.5,18,TC
-6.3,90,5.5,22,OII/TC
-6.3,90,6,14,RI
-6.3,90,6,18,TC
-6.3,90,6,22,RI/TC
-6.3,90,6.5,14,RI
-6.3,90,6.5,18,TC
-6.3,90,6.5,22,TC
-6.3,90,7,22,TC
-"""
+from pydantic import Field, StringConstraints, model_validator
+
+from rig.config.loading import ConfigError, StrictModel, load_toml_config
+
+TABLES_FILE = files("rig.analysis") / "thesis_tables.toml"
+_REGIME = "(OI|OII|RI|TC)"
+# A cell: regimes joined by "/", or "" where the thesis left it blank.
+Cell = Annotated[str, StringConstraints(pattern=rf"^({_REGIME}(/{_REGIME})*)?$")]
+
+
+class _TableEntry(StrictModel):
+    name: str = Field(description='the thesis\'s table number, e.g. "6.1"')
+    subtended_angle_deg: float = Field(gt=0, lt=180, description="2φ [degrees]")
+    voltages_v: list[Annotated[float, Field(gt=0)]] = Field(min_length=1)
+    rows: dict[Annotated[float, Field(gt=0)], list[Cell]] = Field(
+        min_length=1, description="switching frequency [Hz] -> one cell per voltage"
+    )
+
+    @model_validator(mode="after")
+    def _one_cell_per_voltage(self) -> _TableEntry:
+        for frequency, cells in self.rows.items():
+            if len(cells) != len(self.voltages_v):
+                raise ValueError(
+                    f"row {frequency:g} Hz has {len(cells)} cells for "
+                    f"{len(self.voltages_v)} voltages"
+                )
+        return self
+
+
+class _TablesFile(StrictModel):
+    table: list[_TableEntry] = Field(min_length=1)
+
 
 CellKey = tuple[float, float, float]  # (subtended angle [deg], frequency [Hz], voltage [V])
 
@@ -123,18 +55,29 @@ class ThesisTable:
     cells: dict[tuple[float, float], frozenset[str]]  # (frequency, voltage) -> regimes seen
 
 
-def parse_tables(text: str = TABLE_CSV) -> dict[float, ThesisTable]:
-    """Tables by subtended angle [deg]."""
+def load_tables(path: Path | None = None) -> dict[float, ThesisTable]:
+    """Tables by subtended angle [deg] from a TOML file laid out as `thesis_tables.toml`
+    (the package's own by default)."""
+    if path is None:
+        with as_file(TABLES_FILE) as packaged:
+            return load_tables(packaged)
     tables: dict[float, ThesisTable] = {}
-    for row in csv.DictReader(io.StringIO(text)):
-        angle = float(row["subtended_angle_deg"])
-        table = tables.setdefault(angle, ThesisTable(row["table"], angle, {}))
-        key = (float(row["frequency_hz"]), float(row["voltage_v"]))
-        table.cells[key] = frozenset(row["regimes"].split("/"))
+    for entry in load_toml_config(path, _TablesFile).table:
+        if entry.subtended_angle_deg in tables:
+            raise ConfigError(f"{path}: two tables at {entry.subtended_angle_deg:g}°")
+        cells = {
+            (frequency, voltage): frozenset(cell.split("/"))
+            for frequency, row in entry.rows.items()
+            for voltage, cell in zip(entry.voltages_v, row, strict=True)
+            if cell
+        }
+        tables[entry.subtended_angle_deg] = ThesisTable(
+            entry.name, entry.subtended_angle_deg, cells
+        )
     return tables
 
 
-THESIS_TABLES = parse_tables()
+THESIS_TABLES = load_tables()
 
 
 def jaccard(found: Iterable[str], seen: Iterable[str]) -> float:

@@ -1,4 +1,4 @@
-"""The rig's physical parameters (model.md), one TOML file per set-up in `configs/`.
+"""The rig's physical parameters (docs/model.md), one TOML file per set-up in `configs/`.
 
 All values are SI (kg, m, s, N, H, Ω, V) except the subtended angle, which the lab quotes in
 degrees and is named so. Every field says where its default comes from and how sure it is;

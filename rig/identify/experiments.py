@@ -7,7 +7,7 @@
 - free-vibration: pendulums removed, the support released from high up. Fits the spring
   stiffness and the support's viscous and Coulomb friction (k, cy, σy); the masses are taken
   from the config (free vibration only tells k/M).
-- driven: the coupled rig under switching. Fits what model.md says is unknown about the
+- driven: the coupled rig under switching. Fits what docs/model.md says is unknown about the
   solenoid and circuit (R, A, s0) and each session's own mains phase at its t = 0 (a
   recording starts anywhere in the mains cycle) and mains frequency (the grid's is within
   about 0.1 Hz of nominal and wanders over minutes; 0.03 Hz off turns the phase by 1.5 rad

@@ -14,7 +14,7 @@ class Parameter:
     lower: float  # physical bounds (inclusive) used to validate values and bound fits
     upper: float
     description: str = ""
-    uncertain: bool = False  # True where model.md says the value is not known
+    uncertain: bool = False  # True where docs/model.md says the value is not known
 
     def check(self, qualified_name: str, value: float) -> None:
         if not (self.lower <= value <= self.upper):

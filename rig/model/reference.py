@@ -1,4 +1,4 @@
-"""An independent reference solution of the standard model (model.md), written directly from
+"""An independent reference solution of the standard model (docs/model.md), written directly from
 the equations in plain Python for scipy's `solve_ivp` (DOP853 or Radau at tight tolerance).
 
 It shares no code with the numba kernel except the parameter values, so agreement between the

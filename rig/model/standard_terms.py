@@ -1,4 +1,4 @@
-"""The terms of model.md beyond the core: springs, viscous damping, the Gaussian-inductance
+"""The terms of docs/model.md beyond the core: springs, viscous damping, the Gaussian-inductance
 solenoid (force and motional EMF), the winding resistance and the mains supply."""
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ def _mains_supply(t, x, relay, p, out):
 
 
 def standard_terms(config: RigConfig) -> list[tuple[DynamicsTerm, dict[str, float]]]:
-    """The model.md terms with their values taken from a rig config."""
+    """The docs/model.md terms with their values taken from a rig config."""
     s, f, c, sol = config.support, config.friction, config.circuit, config.solenoid
     return [
         (

@@ -1,4 +1,5 @@
-"""ILD1700 command packets and replies against the byte-exact examples of devices.md 1.7-1.8."""
+"""ILD1700 command packets and replies against the byte-exact examples of
+docs/instruments.md §2.7-2.8."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""With every loss and input off the mechanical energy is conserved (model.md's first test)."""
+"""With every loss and input off the mechanical energy is conserved (docs/model.md's first test)."""
 
 import numpy as np
 import pytest

@@ -282,7 +282,7 @@ def test_a_new_baud_takes_a_reopen_and_thins_the_stream() -> None:
     digits = concat(batches, "digits")
     start = _align(digits, sent["digits"])
     assert np.array_equal(digits, sent["digits"][start : start + len(digits)])
-    every = int(2 * 11 * 2500 / 19200) + 1  # devices.md 1.3: every 3rd value goes out
+    every = int(2 * 11 * 2500 / 19200) + 1  # docs/instruments.md §2.3: every 3rd value goes out
     rows = start + np.arange(len(digits))
     period = np.diff(sent["device_time_s"][rows])
     assert np.allclose(period, every / 2500.0)

@@ -1,4 +1,4 @@
-"""The twins' bytes against the byte-exact examples of devices.md and
+"""The twins' bytes against the byte-exact examples of docs/instruments.md and
 drivers/firmware/README.md."""
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ def _hex(text: str) -> bytes:
     return bytes.fromhex(text)
 
 
-# ---------------------------------------------------------------------- ILD1700 (devices.md 1)
+# ------------------------------------------------------- ILD1700 (docs/instruments.md §2)
 def test_binary_value_example() -> None:
     # [1700 p.61]: 2099 = 0x0833 -> H 0x90, L 0x33
     assert binary_values(np.array([2099])).tobytes() == _hex("90 33")
@@ -83,7 +83,8 @@ def test_out_of_range_gives_error_codes_not_values() -> None:
 
 
 def test_output_divider_examples() -> None:
-    # devices.md 1.3 worked examples: binary 115200 @ 2.5 kHz sends every value, ASCII every 2nd.
+    # docs/instruments.md §2.3 worked examples: binary 115200 @ 2.5 kHz sends every value,
+    # ASCII every 2nd.
     assert output_divider(2500.0, 115200, ascii_output=False) == 1
     assert output_divider(2500.0, 115200, ascii_output=True) == 2
     assert output_divider(2500.0, 9600, ascii_output=False) == int(2 * 11 * 2500 / 9600) + 1

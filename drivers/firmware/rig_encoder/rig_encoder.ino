@@ -80,7 +80,7 @@ void setup() {
   pinMode(PIN_CSN, OUTPUT);
   pinMode(PIN_CLK, OUTPUT);
   pinMode(PIN_DO, INPUT_PULLUP);  // DO is tristate between frames
-  digitalWrite(PIN_CLK, HIGH);    // idle CLK = 1, CSn = 1 (public drivers, devices.md 2.2)
+  digitalWrite(PIN_CLK, HIGH);    // idle CLK = 1, CSn = 1 (public drivers, docs/instruments.md §3.2)
   digitalWrite(PIN_CSN, HIGH);
   Serial.begin(BAUD);
   delay(AEAT_POWER_UP_MS);

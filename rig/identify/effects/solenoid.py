@@ -1,4 +1,4 @@
-"""The solenoid beyond the Gaussian inductance of model.md: saturation and eddy currents."""
+"""The solenoid beyond the Gaussian inductance of docs/model.md: saturation and eddy currents."""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ from rig.model.standard_terms import CURRENT, INDUCTANCE, QY, VOLTAGE, YDOT, Y
 def _saturating_solenoid(t, x, relay, p, out):
     # Flux linkage λ = L0 i + G(y) f(i), f(i) = i/√(1+κi²): the Gaussian part G saturates.
     # Co-energy gives the force G'(y)∫f di = G'(y) i²/(√(1+κi²)+1); the circuit sees
-    # L0 + G f'(i) = L0 + G (1+κi²)^(-3/2) and the motional EMF G'(y) ẏ f(i). κ = 0 is model.md.
+    # L0 + G f'(i) = L0 + G (1+κi²)^(-3/2) and the motional EMF G'(y) ẏ f(i). κ = 0 is the
+    # standard model (docs/model.md §4).
     l0, area, width, gap_at_rest, kappa = p[0], p[1], p[2], p[3], p[4]
     gap = gap_at_rest - x[Y]
     bump = area / (width * math.sqrt(math.pi / 2.0)) * math.exp(-2.0 * (gap / width) ** 2)
