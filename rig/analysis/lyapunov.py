@@ -108,7 +108,7 @@ class _RegionFit:
     intercept: float
     standard_error: float  # of the slope, per step
     r_squared: float
-    start: int
+    start: int  # index into the curve's steps
     end: int
 
 
@@ -225,7 +225,10 @@ def largest_lyapunov(
     return LyapunovEstimate(
         exponent=central.slope / dt,
         uncertainty=uncertainty,
-        region=(central.start * dt, central.end * dt),
+        region=(
+            float(central_curve.steps[central.start] * dt),
+            float(central_curve.steps[central.end] * dt),
+        ),
         variants=variants,
         note=f"{len(variants)} fits over embedding dimensions {sorted({m for m, _ in embeddings})}"
         f", delays {sorted({tau for _, tau in embeddings})} [samples] and region bounds "

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from rig.analysis.lyapunov import angle_lyapunov, largest_lyapunov
+from tests.analysis.lorenz import LORENZ_EXPONENT, lorenz_x
 
-LORENZ_EXPONENT = 0.906  # σ=10, ρ=28, β=8/3 (Sprott's value 0.9056)
+TRAJECTORIES = 8
 
 
 def test_logistic_map_gives_ln2() -> None:
@@ -22,23 +22,30 @@ def test_logistic_map_gives_ln2() -> None:
     assert abs(estimate.exponent - np.log(2)) < 3 * estimate.uncertainty + 0.01
 
 
-def _lorenz(_: float, state: np.ndarray) -> list[float]:
-    x, y, z = state
-    return [10.0 * (y - x), x * (28.0 - z) - y, x * y - 8.0 / 3.0 * z]
-
-
-def test_lorenz_x_component() -> None:
+def test_lorenz_x_component_over_several_trajectories() -> None:
+    """One chaotic trajectory is a single draw: its last bits differ between machines, and
+    over 60 trajectories of 150 s the estimate scatters by 0.04-0.06 with a tail down to
+    0.72 (`python -m benchmarks.lyapunov`: mean 0.875, 3.5 % under Sprott's value, the
+    known bias of Rosenstein's slope on a record this short). So the check is on a sample:
+    its median within 10 %, and the reported uncertainties as large as the estimates' actual
+    errors (the median error under two reported uncertainties; there 0.8), without being
+    so wide that they cover anything."""
     dt = 0.01
-    times = np.arange(0.0, 170.0, dt)
-    solution = solve_ivp(
-        _lorenz, (0, times[-1]), [1.0, 1.0, 1.0], t_eval=times, rtol=1e-9, atol=1e-9
-    )
-    x = solution.y[0][2000:]
-    estimate = largest_lyapunov(x, dt=dt, dimension=5, delay=15, theiler=100, horizon=1200)
-    assert estimate.exponent == pytest.approx(LORENZ_EXPONENT, rel=0.10)
-    assert estimate.uncertainty is not None
-    assert abs(estimate.exponent - LORENZ_EXPONENT) < 2 * estimate.uncertainty
-    assert estimate.region is not None and estimate.region[1] > estimate.region[0]
+    estimates = [
+        largest_lyapunov(x, dt=dt, dimension=5, delay=15, theiler=100, horizon=1200)
+        for x in lorenz_x(TRAJECTORIES, 150.0, dt, seed=3)
+    ]
+    exponents = np.array([e.exponent for e in estimates])
+    uncertainties = np.array([e.uncertainty for e in estimates])
+    assert np.median(exponents) == pytest.approx(LORENZ_EXPONENT, rel=0.10), exponents
+    assert np.median(uncertainties) < 0.1 * LORENZ_EXPONENT, uncertainties
+    errors_in_uncertainties = np.abs(exponents - LORENZ_EXPONENT) / uncertainties
+    assert np.median(errors_in_uncertainties) < 2.0, errors_in_uncertainties
+    for estimate in estimates:
+        assert estimate.region is not None and 0 < estimate.region[0] < estimate.region[1]
+        # The region is in time units: the curve's own steps, not its indices.
+        curve = estimate.curve
+        assert curve is not None and estimate.region[1] <= curve.steps[-1] * dt
 
 
 def test_periodic_signal_has_no_linear_region() -> None:
