@@ -8,7 +8,13 @@ from typing import Annotated
 
 import typer
 
-from rig.commands._common import user_errors
+from rig.commands._common import Force, refuse_existing_outputs
+
+ANALYSIS_OUTPUTS = ("?_*.png", "summary.json")  # the panels (a_time_history.png...), summary
+
+
+def default_analysis_folder(session: Path) -> Path:
+    return session.with_name(f"{session.stem}-analysis")
 
 
 def register(app: typer.Typer) -> None:
@@ -30,26 +36,27 @@ def analyze(
         Path | None, typer.Option(help="TOML file of analysis settings (AnalysisSettings)")
     ] = None,
     lyapunov: Annotated[bool, typer.Option(help="estimate the largest Lyapunov exponent")] = True,
+    force: Force = False,
 ) -> None:
     """Classify the regime, draw the panels (time history, displacement, phase plane,
     spectrum, Poincaré section, Lyapunov divergence) and write summary.json."""
-    with user_errors():
-        from rig.analysis.figures import write_panels
-        from rig.analysis.report import analyze as run_analysis
-        from rig.analysis.series import series_from_file
-        from rig.analysis.settings import AnalysisSettings
-        from rig.config.loading import load_toml_config
+    from rig.analysis.figures import write_panels
+    from rig.analysis.report import analyze as run_analysis
+    from rig.analysis.series import series_from_file
+    from rig.analysis.settings import AnalysisSettings
+    from rig.config.loading import load_toml_config
 
-        chosen = load_toml_config(settings, AnalysisSettings) if settings else AnalysisSettings()
-        series = series_from_file(session, chosen)
-        result = run_analysis(series, frequency, chosen, stop_position, lyapunov)
-        directory = out or session.with_name(f"{session.stem}-analysis")
-        panels = write_panels(result, directory, title=session.stem)
-        summary = {
-            "session": str(session),
-            **result.summary,
-            "panels": [path.name for path in panels],
-        }
-        (directory / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
-        typer.echo(json.dumps(summary, indent=2))
-        typer.echo(f"wrote {len(panels)} panels and summary.json to {directory}", err=True)
+    directory = out or default_analysis_folder(session)
+    refuse_existing_outputs(directory, ANALYSIS_OUTPUTS, force)
+    chosen = load_toml_config(settings, AnalysisSettings) if settings else AnalysisSettings()
+    series = series_from_file(session, chosen)
+    result = run_analysis(series, frequency, chosen, stop_position, lyapunov)
+    panels = write_panels(result, directory, title=session.stem)
+    summary = {
+        "session": str(session),
+        **result.summary,
+        "panels": [path.name for path in panels],
+    }
+    (directory / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
+    typer.echo(json.dumps(summary, indent=2))
+    typer.echo(f"wrote {len(panels)} panels and summary.json to {directory}", err=True)

@@ -7,7 +7,9 @@ from typing import Annotated, Literal
 
 import typer
 
-from rig.commands._common import user_errors
+from rig.commands._common import Force, refuse_existing_file, refuse_existing_outputs
+
+CSV_OUTPUTS = ("*.csv", "metadata.json")  # what an export writes into its folder
 
 
 def register(app: typer.Typer) -> None:
@@ -22,15 +24,16 @@ def export(
     fmt: Annotated[
         Literal["csv", "npz"], typer.Option("--format", "-f", help="csv or npz")
     ] = "csv",
+    force: Force = False,
 ) -> None:
     """Write each stream (time in s from the start, raw and synchronized times, values),
     the events and the metadata."""
-    with user_errors():
-        from rig.recording import RecordingError, export_session
+    from rig.recording import export_session
 
-        try:
-            written = export_session(session, out, fmt)
-        except RecordingError as error:
-            raise ValueError(str(error)) from None
+    if fmt == "csv":
+        refuse_existing_outputs(out, CSV_OUTPUTS, force)
+    else:
+        refuse_existing_file(out, force)
+    written = export_session(session, out, fmt)
     for path in written:
         typer.echo(str(path))

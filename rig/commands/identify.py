@@ -8,8 +8,9 @@ from typing import Annotated, cast, get_args
 
 import typer
 
-from rig.commands._common import console, user_errors
+from rig.commands._common import Force, console, refuse_existing_outputs, say
 
+REPORT_OUTPUTS = ("report.md", "report.json", "fit.png", "residual_*.png", "candidates.png")
 EXPERIMENT_HELP = "free-decay (support clamped), free-vibration (pendulums removed) or driven"
 
 
@@ -59,44 +60,45 @@ def identify(
         help="sample times: 'refit' (the clock fitted offline over each whole session, from "
         "the stored device and receive times) or 'recorded' (the online fit's, which wanders "
         "while it warms up: a residual no model term has)")] = "refit",
+    force: Force = False,
 ) -> None:
     """Identify a model from sessions of one experiment and write DIR/report.md and
     DIR/report.json (parameters with standard errors, effects added, errors before and
     after on fit and held-out data, what is left unexplained)."""
-    with user_errors():
-        from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+    from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
-        from rig.config.loading import load_toml_config
-        from rig.config.rig import load_rig_config
-        from rig.identify import IdentifySettings, write_report
-        from rig.identify import identify as identify_sessions
-        from rig.recording import read_session
-        from rig.recording.reader import ClockChoice
+    from rig.config.loading import load_toml_config
+    from rig.config.rig import load_rig_config
+    from rig.identify import IdentifySettings, write_report
+    from rig.identify import identify as identify_sessions
+    from rig.recording import read_session
+    from rig.recording.reader import ClockChoice
 
-        if experiment not in ("free-decay", "free-vibration", "driven"):
-            raise ValueError(f"--experiment must be one of {EXPERIMENT_HELP}")
-        if clock not in get_args(ClockChoice):
-            raise ValueError(f"--clock must be one of {get_args(ClockChoice)}, got {clock!r}")
-        config = load_rig_config(rig) if rig is not None else None
-        chosen = load_toml_config(settings, IdentifySettings) if settings else IdentifySettings()
-        loaded = []
-        for path, name in zip(sessions, session_names(sessions), strict=True):
-            if not path.exists():
-                raise FileNotFoundError(f"{path}: no such session")
-            loaded.append((name, read_session(path, clock=cast(ClockChoice, clock))))
-        with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
-                      console=console, transient=True) as progress:
-            task = progress.add_task("preparing", total=None)
-            result = identify_sessions(
-                loaded, experiment, config, chosen, tuple(free or ()), tuple(fix or ()),
-                _values(set_value or []), point_rate,
-                progress=lambda message: progress.update(task, description=message))
-        document = write_report(result, report)
-        added = ", ".join(e["name"] for e in document["effects_added"]) or "none"
-        console.print(f"effects added: {added}; stopped because {document['stop_reason']}")
-        for split in ("fit", "heldout"):
-            before, after = document["error_before"][split], document["error_after"][split]
-            figures = ", ".join(f"{k} {before[k]:.3g} → {after[k]:.3g}" for k in after
-                                if k.endswith(("_rms_rad", "_rms_m")) and k in before)
-            console.print(f"{split}: {figures}")
-        console.print(f"wrote {report / 'report.md'} and {report / 'report.json'}")
+    if experiment not in ("free-decay", "free-vibration", "driven"):
+        raise ValueError(f"--experiment must be one of {EXPERIMENT_HELP}")
+    if clock not in get_args(ClockChoice):
+        raise ValueError(f"--clock must be one of {get_args(ClockChoice)}, got {clock!r}")
+    refuse_existing_outputs(report, REPORT_OUTPUTS, force)
+    config = load_rig_config(rig) if rig is not None else None
+    chosen = load_toml_config(settings, IdentifySettings) if settings else IdentifySettings()
+    loaded = []
+    for path, name in zip(sessions, session_names(sessions), strict=True):
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: no such session")
+        loaded.append((name, read_session(path, clock=cast(ClockChoice, clock))))
+    with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
+                  console=console, transient=True) as progress:
+        task = progress.add_task("preparing", total=None)
+        result = identify_sessions(
+            loaded, experiment, config, chosen, tuple(free or ()), tuple(fix or ()),
+            _values(set_value or []), point_rate,
+            progress=lambda message: progress.update(task, description=message))
+    document = write_report(result, report)
+    added = ", ".join(e["name"] for e in document["effects_added"]) or "none"
+    say(f"effects added: {added}; stopped because {document['stop_reason']}")
+    for split in ("fit", "heldout"):
+        before, after = document["error_before"][split], document["error_after"][split]
+        figures = ", ".join(f"{k} {before[k]:.3g} → {after[k]:.3g}" for k in after
+                            if k.endswith(("_rms_rad", "_rms_m")) and k in before)
+        say(f"{split}: {figures}")
+    say(f"wrote {report / 'report.md'} and {report / 'report.json'}")

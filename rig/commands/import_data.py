@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from rig.commands._common import console, user_errors
+from rig.commands._common import Force, refuse_existing_file, say
 
 import_app = typer.Typer(help="Turn legacy captures or CSV records into sessions (MCAP).",
                          no_args_is_help=True)
@@ -48,57 +48,57 @@ def legacy(
         help="how fast the board's clock runs [ppm], for an Arduino capture alone; an import "
         "with the laser capture measures it (arduino_clock_ppm) [default: taken as exact]")]
         = None,
+    force: Force = False,
 ) -> None:
     """Import the thesis's captures (either alone, or both; both are aligned on one clock
     and the offset is reported with its uncertainty)."""
-    with user_errors():
-        for path in (arduino, laser, waveform):
-            if path is not None and not path.is_file():
-                raise FileNotFoundError(f"{path}: no such file")
-        from drivers.ild1700 import ILD1700Config, load_ild1700_config
-        from rig.config.rig import load_rig_config
-        from rig.identify.imports import LaserSettings, import_legacy
-        from rig.recording import write_session
-        from rig.waveforms import read_point_file
+    for path in (arduino, laser, waveform):
+        if path is not None and not path.is_file():
+            raise FileNotFoundError(f"{path}: no such file")
+    refuse_existing_file(out, force)
+    from drivers.ild1700 import ILD1700Config, load_ild1700_config
+    from rig.config.rig import load_rig_config
+    from rig.identify.imports import LaserSettings, import_legacy
+    from rig.recording import write_session
+    from rig.waveforms import read_point_file
 
-        config = load_rig_config(rig)
-        if laser_direction not in (1, -1):
-            raise ValueError("--laser-direction must be 1 or -1")
-        if waveform is not None and point_rate is None:
-            raise ValueError("--waveform needs --point-rate (the point file does not store it)")
-        default_config = Path("configs/instruments/ild1700.toml")
-        if laser_config is not None:
-            instrument = load_ild1700_config(laser_config)
-        elif default_config.exists():
-            instrument = load_ild1700_config(default_config)
-        else:
-            instrument = ILD1700Config()
-        settings = LaserSettings(
-            measuring_range_mm=laser_range_mm or instrument.measuring_range_mm,
-            rate_hz=laser_rate, zero_mm=laser_zero_mm, direction=laser_direction,
-            smr_first_valid=instrument.smr_first_valid,
-            emr_last_valid=instrument.emr_last_valid)
-        from rig.model import RigModel
+    config = load_rig_config(rig)
+    if laser_direction not in (1, -1):
+        raise ValueError("--laser-direction must be 1 or -1")
+    if waveform is not None and point_rate is None:
+        raise ValueError("--waveform needs --point-rate (the point file does not store it)")
+    default_config = Path("configs/instruments/ild1700.toml")
+    if laser_config is not None:
+        instrument = load_ild1700_config(laser_config)
+    elif default_config.exists():
+        instrument = load_ild1700_config(default_config)
+    else:
+        instrument = ILD1700Config()
+    settings = LaserSettings(
+        measuring_range_mm=laser_range_mm or instrument.measuring_range_mm,
+        rate_hz=laser_rate, zero_mm=laser_zero_mm, direction=laser_direction,
+        smr_first_valid=instrument.smr_first_valid,
+        emr_last_valid=instrument.emr_last_valid)
+    from rig.model import RigModel
 
-        points = read_point_file(waveform, point_rate) if waveform is not None else None
-        data, report, alignment = import_legacy(
-            arduino, laser, settings, points, max_offset, model=RigModel.from_config(config),
-            arduino_clock_ppm=arduino_clock_ppm)
-        sources = {k: str(v) for k, v in (("arduino", arduino), ("laser", laser),
-                                          ("waveform", waveform)) if v is not None}
-        write_session(out, data, {"rig": config.name, **{f"file_{k}": v for k, v in
-                                                        sources.items()}})
-        if alignment is not None:
-            console.print(
-                f"offset between the captures: {1e3 * alignment.offset_s:.3f} ± "
-                f"{1e3 * alignment.offset_stderr_s:.3f} ms at Arduino time "
-                f"{alignment.reference_time_s:.2f} s; the Arduino's clock runs "
-                f"{alignment.arduino_clock_ppm:+.0f} ± {alignment.rate_stderr_ppm:.0f} ppm",
-                markup=False, highlight=False)
-        for key, value in report.notes.items():
-            shown = value if isinstance(value, str) else json.dumps(value, ensure_ascii=False)
-            console.print(f"{key}: {shown}", markup=False, highlight=False)
-        console.print(f"wrote {out}", markup=False, highlight=False)
+    points = read_point_file(waveform, point_rate) if waveform is not None else None
+    data, report, alignment = import_legacy(
+        arduino, laser, settings, points, max_offset, model=RigModel.from_config(config),
+        arduino_clock_ppm=arduino_clock_ppm)
+    sources = {k: str(v) for k, v in (("arduino", arduino), ("laser", laser),
+                                      ("waveform", waveform)) if v is not None}
+    write_session(out, data, {"rig": config.name, **{f"file_{k}": v for k, v in
+                                                    sources.items()}})
+    if alignment is not None:
+        say(
+            f"offset between the captures: {1e3 * alignment.offset_s:.3f} ± "
+            f"{1e3 * alignment.offset_stderr_s:.3f} ms at Arduino time "
+            f"{alignment.reference_time_s:.2f} s; the Arduino's clock runs "
+            f"{alignment.arduino_clock_ppm:+.0f} ± {alignment.rate_stderr_ppm:.0f} ppm")
+    for key, value in report.notes.items():
+        shown = value if isinstance(value, str) else json.dumps(value, ensure_ascii=False)
+        say(f"{key}: {shown}")
+    say(f"wrote {out}")
 
 
 @import_app.command("csv")
@@ -112,15 +112,16 @@ def csv(
         help="name of the displacement column")] = None,
     displacement_unit: Annotated[str, typer.Option(help="m or mm")] = "m",
     time_unit: Annotated[str, typer.Option(help="s or ms")] = "s",
+    force: Force = False,
 ) -> None:
     """Import a plain record: a time column and an angle (or a displacement) column."""
-    with user_errors():
-        from rig.identify.imports import import_csv
-        from rig.recording import write_session
+    from rig.identify.imports import import_csv
+    from rig.recording import write_session
 
-        if not file.exists():
-            raise FileNotFoundError(f"{file}: no such file")
-        data = import_csv(file, time_col, angle_col, angle_unit, displacement_col,
-                          displacement_unit, time_unit)
-        write_session(out, data)
-        console.print(f"wrote {out}")
+    if not file.exists():
+        raise FileNotFoundError(f"{file}: no such file")
+    refuse_existing_file(out, force)
+    data = import_csv(file, time_col, angle_col, angle_unit, displacement_col,
+                      displacement_unit, time_unit)
+    write_session(out, data)
+    say(f"wrote {out}")

@@ -10,8 +10,6 @@ from typing import Annotated, Any
 
 import typer
 
-from rig.commands._common import user_errors
-
 
 def register(app: typer.Typer) -> None:
     app.command("info")(info)
@@ -22,13 +20,9 @@ def info(
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
 ) -> None:
     """Summarize a recording (a `.mcap.part` left by a crash needs `rig recover` first)."""
-    with user_errors():
-        from rig.recording import RecordingError, session_info
+    from rig.recording import session_info
 
-        try:
-            summary = session_info(session)
-        except RecordingError as error:
-            raise ValueError(str(error)) from None
+    summary = session_info(session)
     if as_json:
         typer.echo(json.dumps(summary, indent=2, default=str))
         return
@@ -38,12 +32,13 @@ def info(
 def _print_summary(summary: dict[str, Any]) -> None:
     from rich import box
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     console = Console()
     start = datetime.datetime.fromtimestamp(summary["start_time_ns"] / 1e9, datetime.UTC)
     console.print(
-        f"[bold]{summary['path']}[/]  {summary['size_bytes'] / 1e6:.1f} MB, "
+        f"[bold]{escape(str(summary['path']))}[/]  {summary['size_bytes'] / 1e6:.1f} MB, "
         f"{summary['chunks']} chunks"
     )
     console.print(
@@ -96,11 +91,12 @@ def _print_summary(summary: dict[str, Any]) -> None:
     kinds = ", ".join(f"{kind} ×{count}" for kind, count in summary["event_kinds"].items())
     console.print(f"events: {summary['events']}" + (f" ({kinds})" if kinds else ""))
     for name, record in summary["metadata"].items():
-        metadata = Table(title=f"metadata: {name}", show_header=False)
+        metadata = Table(title=f"metadata: {escape(name)}", show_header=False)
         metadata.add_column("key")
         metadata.add_column("value", overflow="fold")
         for key, value in record.items():
-            metadata.add_row(key, value if len(value) <= 200 else value[:200] + " …")
+            shown = value if len(value) <= 200 else value[:200] + " …"
+            metadata.add_row(escape(key), escape(shown))  # TOML [sections], [units]: text
         console.print(metadata)
     if summary["attachments"]:
         attachments = Table(title="attachments")
@@ -108,6 +104,6 @@ def _print_summary(summary: dict[str, Any]) -> None:
             attachments.add_column(column)
         for attachment in summary["attachments"]:
             attachments.add_row(
-                attachment["name"], attachment["media_type"], str(attachment["bytes"])
+                escape(attachment["name"]), attachment["media_type"], str(attachment["bytes"])
             )
         console.print(attachments)

@@ -9,8 +9,9 @@ from typing import Annotated
 
 import typer
 
-from rig.commands._common import console, user_errors
+from rig.commands._common import Force, fail, refuse_existing_file
 
+EXIT_NOTHING_RECOVERED = 1
 EXIT_RECOVERED_WITH_LOSS = 3
 
 
@@ -23,16 +24,19 @@ def recover(
     out: Annotated[
         Path | None, typer.Option("-o", "--out", help="output [default: the name without .part]")
     ] = None,
+    force: Force = False,
 ) -> None:
     """Copy every complete record into a new file with fresh indexes."""
-    with user_errors():
-        from rig.recording import RecoveryError, recover_session
+    from rig.recording import RecoveryError, recover_session
+    from rig.recording.recover import default_output_path
 
-        try:
-            report = recover_session(part, out)
-        except RecoveryError as error:
-            console.print(f"[bold red]nothing recovered:[/] {error}")
-            raise typer.Exit(code=1) from error
+    if not part.is_file():
+        raise FileNotFoundError(f"{part}: no such recording")
+    refuse_existing_file(out or default_output_path(part), force)
+    try:
+        report = recover_session(part, out)
+    except RecoveryError as error:
+        fail(str(error), EXIT_NOTHING_RECOVERED, "nothing recovered")
     for line in report.lines():
         typer.echo(line)
     if not report.lossless:

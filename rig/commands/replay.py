@@ -9,7 +9,8 @@ from typing import Annotated
 
 import typer
 
-from rig.commands._common import console, user_errors
+from rig.commands._common import Force, refuse_existing_outputs, say
+from rig.commands.analyze import ANALYSIS_OUTPUTS, default_analysis_folder
 
 
 def register(app: typer.Typer) -> None:
@@ -29,27 +30,27 @@ def replay(
         bool | None,
         typer.Option("--live/--no-live", help="live view (default: on a terminal only)"),
     ] = None,
+    force: Force = False,
 ) -> None:
     """Show a recorded session as it was recorded: rates, angle, displacement, rotations,
     the relay's duty, events and marks."""
-    with user_errors():
-        from rig.recording import RecordingError, read_session
-        from rig.session.replay import replay_with_view
+    from rig.recording import read_session
+    from rig.session.replay import replay_with_view
 
-        try:
-            data = read_session(session)
-        except RecordingError as error:
-            raise ValueError(str(error)) from None
-        monitor, totals = replay_with_view(data, session.stem, speed or None, live)
+    if to_analysis:  # refused now rather than after the replay
+        refuse_existing_outputs(default_analysis_folder(session), ANALYSIS_OUTPUTS, force)
+    data = read_session(session)
+    monitor, totals = replay_with_view(data, session.stem, speed or None, live)
     figures = monitor.snapshot()
-    console.print(
+    say(
         f"replayed {session}: {totals.encoder_samples} encoder and {totals.laser_samples} "
         f"laser samples, {totals.events} events, {figures.rotations} rotations"
     )
     if to_analysis:
         if importlib.util.find_spec("rig.commands.analyze") is None:
-            console.print("[yellow]rig analyze is not available in this installation[/]")
+            say("rig analyze is not available in this installation", "yellow")
             raise typer.Exit(1)
         from rig.commands.analyze import analyze
 
-        analyze(session, out=None, frequency=None, stop_position=None, settings=None, lyapunov=True)
+        analyze(session, out=None, frequency=None, stop_position=None, settings=None, lyapunov=True,
+                force=force)

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from rig.commands._common import console, user_errors
+from rig.commands._common import describe_error, fail, say
 
 if TYPE_CHECKING:
     from rig.session.runner import SessionResult
@@ -49,37 +49,34 @@ def run(
 ) -> None:
     """Run one session and print where it was recorded. Type a note + Enter during the
     session to mark the moment; Ctrl-C stops it cleanly."""
-    with user_errors():
-        from rig.session.config import load_session_config
-        from rig.session.runner import SessionRunner
-        from rig.session.stopping import StopRequested
-        from rig.session.thermal import SessionLockedError, ThermalBudgetError
+    from rig.session.config import load_session_config
+    from rig.session.runner import SessionRunner
+    from rig.session.stopping import StopRequested
+    from rig.session.thermal import SessionLockedError, ThermalBudgetError
 
-        session = load_session_config(config)
-        update: dict[str, object] = {}
-        if out is not None:
-            update["output"] = out
-        if duration is not None:
-            update["duration_s"] = duration
-        if speed is not None:
-            if session.twins is None:
-                raise ValueError("--speed applies to twins only; this session has none")
-            update["twins"] = session.twins_config.model_copy(update={"speed": speed})
-        if state_dir is not None:
-            update["thermal"] = session.thermal.model_copy(update={"state_dir": state_dir})
-        session = session.model_validate(session.model_dump() | update)
-        runner = SessionRunner(session, config_text=config.read_text(encoding="utf-8"), live=live)
+    session = load_session_config(config)
+    update: dict[str, object] = {}
+    if out is not None:
+        update["output"] = out
+    if duration is not None:
+        update["duration_s"] = duration
+    if speed is not None:
+        if session.twins is None:
+            raise ValueError("--speed applies to twins only; this session has none")
+        update["twins"] = session.twins_config.model_copy(update={"speed": speed})
+    if state_dir is not None:
+        update["thermal"] = session.thermal.model_copy(update={"state_dir": state_dir})
+    session = session.model_validate(session.model_dump() | update)
+    runner = SessionRunner(session, config_text=config.read_text(encoding="utf-8"), live=live)
     try:
         result = runner.run()
     except (ThermalBudgetError, SessionLockedError, ValueError, FileExistsError) as error:
-        console.print(f"[bold red]refused:[/] {error}")
-        raise typer.Exit(EXIT_REFUSED) from error
+        fail(describe_error(error), EXIT_REFUSED, "refused")
     except StopRequested as error:
-        console.print(f"[yellow]stopped before recording:[/] {error}")
+        say(str(error), "yellow", "stopped before recording")
         raise typer.Exit(EXIT_BY_SIGNAL.get(runner.stop_signal or "", EXIT_FAULT)) from error
     except Exception as error:  # an instrument failed during set-up: say it plainly
-        console.print(f"[bold red]session failed:[/] {error}")
-        raise typer.Exit(EXIT_FAULT) from error
+        fail(describe_error(error), EXIT_FAULT, "session failed")
     _report(result)
     if result.faults:
         raise typer.Exit(EXIT_FAULT)
@@ -89,14 +86,14 @@ def run(
 
 def _report(result: SessionResult) -> None:
     style = "green" if result.completed else "yellow"
-    console.print(f"[{style}]{result.stop_reason}[/]: recorded {result.path}")
+    say(f"recorded {result.path}", style, result.stop_reason)
     for name, count in result.samples.items():
-        console.print(f"  {name}: {count} samples, {result.dropped.get(name, 0)} dropped")
-    console.print(f"  rotations: {result.rotations}")
+        say(f"  {name}: {count} samples, {result.dropped.get(name, 0)} dropped")
+    say(f"  rotations: {result.rotations}")
     if result.output_off_confirmed is True:
-        console.print("  output off: confirmed by the relay signal")
+        say("  output off: confirmed by the relay signal")
     elif result.output_off_confirmed is None:
-        console.print("  [yellow]output off: sent, not confirmed (no relay signal to watch)[/]")
+        say("  output off: sent, not confirmed (no relay signal to watch)", "yellow")
     for fault in result.faults:
-        console.print(f"  [bold red]fault:[/] {fault}")
+        say(fault, "bold red", "  fault")
     typer.echo(str(result.path))

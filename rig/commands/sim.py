@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from rig.commands._common import console, user_errors
+from rig.commands._common import console
 
 
 def register(app: typer.Typer) -> None:
@@ -48,9 +48,8 @@ def sim(
     from sim_devices.config import load_twins_config
     from sim_devices.twin_rig import TwinRig
 
-    with user_errors():
-        twins_config = load_twins_config(config)
-        twins = TwinRig(twins_config, speed=speed, seed=seed, run_dir=run_dir)
+    twins_config = load_twins_config(config)
+    twins = TwinRig(twins_config, speed=speed, seed=seed, run_dir=run_dir)
     info = {
         "encoder_port": twins.encoder_port,
         "encoder_protocol": twins_config.encoder.protocol,

@@ -8,7 +8,9 @@ from typing import Annotated
 
 import typer
 
-from rig.commands._common import console, user_errors
+from rig.commands._common import Force, console, refuse_existing_outputs, say
+
+SIMULATION_OUTPUTS = ("simulation.npz", "session.mcap", "simulation.png", "summary.json")
 
 
 def simulate_command(
@@ -38,83 +40,84 @@ def simulate_command(
         "(rigenc-v1 firmware: 1 kHz, 10-bit, µs stamps); laser noise 1.5 µm at 2.5 kHz")]
         = None,
     seed: Annotated[int, typer.Option(help="seed of the measurement noise (--measured)")] = 0,
+    force: Force = False,
 ) -> None:
     """Simulate the rig and write, into OUT: simulation.npz (arrays t, y [m], ydot [m/s],
     theta [rad], thetadot [rad/s], current [A], relay [0/1], edge_times [s], edge_levels,
     impact_times [s]), session.mcap (the same as a rig recording, for `rig analyze`),
-    simulation.png (angle, displacement, current, switching) and summary.json, replacing
-    those of an earlier run in OUT."""
-    with user_errors():
-        import numpy as np
+    simulation.png (angle, displacement, current, switching) and summary.json (--force to
+    replace those of an earlier run in OUT)."""
+    import numpy as np
 
-        from rig.config.rig import load_rig_config
-        from rig.model import RigModel, simulate
-        from rig.model.plots import plot_time_histories
-        from rig.recording import write_session
-        from rig.session_data import from_simulation
-        from rig.waveforms import parse_waveform_spec
+    from rig.config.rig import load_rig_config
+    from rig.model import RigModel, simulate
+    from rig.model.plots import plot_time_histories
+    from rig.recording import write_session
+    from rig.session_data import from_simulation
+    from rig.waveforms import parse_waveform_spec
 
-        rig_config = load_rig_config(config)
-        model = RigModel.from_config(rig_config)
-        if voltage is not None:
-            model = model.with_voltage(voltage)
-        if measured is not None:
-            from rig.identify.measurement import INSTRUMENT_PRESETS
+    refuse_existing_outputs(out, SIMULATION_OUTPUTS, force)
+    rig_config = load_rig_config(config)
+    model = RigModel.from_config(rig_config)
+    if voltage is not None:
+        model = model.with_voltage(voltage)
+    if measured is not None:
+        from rig.identify.measurement import INSTRUMENT_PRESETS
 
-            if measured not in INSTRUMENT_PRESETS:
-                raise ValueError(f"--measured must be one of {', '.join(INSTRUMENT_PRESETS)}")
-        for spec in effect or []:
-            from rig.identify.effects import parse_effect_spec
+        if measured not in INSTRUMENT_PRESETS:
+            raise ValueError(f"--measured must be one of {', '.join(INSTRUMENT_PRESETS)}")
+    for spec in effect or []:
+        from rig.identify.effects import parse_effect_spec
 
-            chosen, values = parse_effect_spec(spec)
-            model = chosen.apply(model, values)
-        switching = parse_waveform_spec(waveform).build()
-        with console.status(f"simulating {duration:g} s of {model.name}…"):
-            result = simulate(model, switching, duration, sample_rate=sample_rate, flick=flick)
-        out.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(out / "simulation.npz", **result.as_arrays())
-        (out / "session.mcap").unlink(missing_ok=True)  # OUT holds one simulation: replace it
-        if measured is None:
-            session = from_simulation(result)
-        else:
-            from rig.identify import record
+        chosen, values = parse_effect_spec(spec)
+        model = chosen.apply(model, values)
+    switching = parse_waveform_spec(waveform).build()
+    with console.status(f"simulating {duration:g} s of {model.name}…"):
+        result = simulate(model, switching, duration, sample_rate=sample_rate, flick=flick)
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(out / "simulation.npz", **result.as_arrays())
+    (out / "session.mcap").unlink(missing_ok=True)  # --force: the writer never overwrites
+    if measured is None:
+        session = from_simulation(result)
+    else:
+        from rig.identify import record
 
-            session = record(model, switching, duration, INSTRUMENT_PRESETS[measured],
-                             flick=flick, seed=seed)
-        write_session(
-            out / "session.mcap",
-            session,
-            {
-                "rig_config": config.read_text(),
-                "waveform": waveform,
-                "waveform_point_rate_hz": repr(switching.point_rate),
-                "flick_rad_s": str(flick),
-                "supply_voltage_v": repr(model.values["supply.voltage"]),
-                "effects_simulated": ", ".join(effect or []) or "none",
-                "measured_as": measured or "exact",
-            },
-        )
-        plot_time_histories(
-            result,
-            out / "simulation.png",
-            title=f"{model.name}, {waveform}, {model.values['supply.voltage']:g} V",
-        )
-        turns = float((result.theta[-1] - result.theta[0]) / (2 * np.pi))
-        summary = {
-            "config": str(config),
+        session = record(model, switching, duration, INSTRUMENT_PRESETS[measured],
+                         flick=flick, seed=seed)
+    write_session(
+        out / "session.mcap",
+        session,
+        {
+            "rig_config": config.read_text(),
             "waveform": waveform,
-            "duration_s": duration,
-            "flick_rad_s": flick,
-            "supply_voltage_v": model.values["supply.voltage"],
-            "support_peak_to_peak_mm": float(np.ptp(result.y) * 1e3),
-            "net_turns": turns,
-            "impacts": len(result.impact_times),
-            "peak_current_a": float(np.max(np.abs(result.current))),
-            "solver": result.stats,
-        }
-        (out / "summary.json").write_text(json.dumps(summary, indent=2))
-        console.print_json(json.dumps(summary))
-        console.print(f"wrote {out}/simulation.npz, session.mcap, simulation.png, summary.json")
+            "waveform_point_rate_hz": repr(switching.point_rate),
+            "flick_rad_s": str(flick),
+            "supply_voltage_v": repr(model.values["supply.voltage"]),
+            "effects_simulated": ", ".join(effect or []) or "none",
+            "measured_as": measured or "exact",
+        },
+    )
+    plot_time_histories(
+        result,
+        out / "simulation.png",
+        title=f"{model.name}, {waveform}, {model.values['supply.voltage']:g} V",
+    )
+    turns = float((result.theta[-1] - result.theta[0]) / (2 * np.pi))
+    summary = {
+        "config": str(config),
+        "waveform": waveform,
+        "duration_s": duration,
+        "flick_rad_s": flick,
+        "supply_voltage_v": model.values["supply.voltage"],
+        "support_peak_to_peak_mm": float(np.ptp(result.y) * 1e3),
+        "net_turns": turns,
+        "impacts": len(result.impact_times),
+        "peak_current_a": float(np.max(np.abs(result.current))),
+        "solver": result.stats,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    console.print_json(json.dumps(summary))
+    say(f"wrote {out}/simulation.npz, session.mcap, simulation.png, summary.json")
 
 
 def register(app: typer.Typer) -> None:

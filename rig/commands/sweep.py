@@ -8,8 +8,9 @@ from typing import Annotated
 
 import typer
 
-from rig.commands._common import console, user_errors
+from rig.commands._common import Force, console, refuse_existing_outputs
 
+SWEEP_OUTPUTS = ("regime-map.csv", "distribution-*.png", "agreement-table-*.png")
 DEFAULT_RIGS = [Path(f"configs/rig-{angle}deg.toml") for angle in (25, 45, 90)]
 
 
@@ -53,68 +54,71 @@ def sweep(
     from_csv: Annotated[
         Path | None, typer.Option(help="draw/score an existing regime-map CSV, simulate nothing")
     ] = None,
+    force: Force = False,
 ) -> None:
     """Simulate every cell with several flicks, write regime-map.csv and the distribution
     diagrams; with --compare print `table=… angle=… score=…` per thesis table."""
-    with user_errors():
-        from rich.progress import Progress
+    from rich.progress import Progress
 
-        from rig.analysis.map_figures import agreement_picture, distribution_diagram
-        from rig.analysis.sweep import (
-            SweepPlan,
-            cells_of,
-            plan_tasks,
-            read_map_csv,
-            run_sweep,
-            write_map_csv,
-        )
-        from rig.analysis.thesis_tables import THESIS_TABLES, score_map
-        from rig.config.loading import load_toml_config
-        from rig.config.rig import load_rig_config
+    from rig.analysis.map_figures import agreement_picture, distribution_diagram
+    from rig.analysis.sweep import (
+        SweepPlan,
+        cells_of,
+        plan_tasks,
+        read_map_csv,
+        run_sweep,
+        write_map_csv,
+    )
+    from rig.analysis.thesis_tables import THESIS_TABLES, score_map
+    from rig.config.loading import load_toml_config
+    from rig.config.rig import load_rig_config
 
+    if from_csv is not None:
+        regimes = read_map_csv(from_csv)  # before the check: it may be OUT's own map
+        refuse_existing_outputs(out, SWEEP_OUTPUTS[1:], force)
         out.mkdir(parents=True, exist_ok=True)
-        if from_csv is not None:
-            regimes = read_map_csv(from_csv)
-        else:
-            chosen = load_toml_config(plan, SweepPlan) if plan else SweepPlan()
-            overrides = {
-                "frequencies_hz": _numbers(frequencies),
-                "voltages_v": _numbers(voltages),
-                "flicks_rad_s": _numbers(flicks),
-                "duration_s": duration,
-            }
-            chosen = SweepPlan.model_validate(
-                {**chosen.model_dump(), **{k: v for k, v in overrides.items() if v is not None}}
+    else:
+        refuse_existing_outputs(out, SWEEP_OUTPUTS, force)
+        out.mkdir(parents=True, exist_ok=True)
+        chosen = load_toml_config(plan, SweepPlan) if plan else SweepPlan()
+        overrides = {
+            "frequencies_hz": _numbers(frequencies),
+            "voltages_v": _numbers(voltages),
+            "flicks_rad_s": _numbers(flicks),
+            "duration_s": duration,
+        }
+        chosen = SweepPlan.model_validate(
+            {**chosen.model_dump(), **{k: v for k, v in overrides.items() if v is not None}}
+        )
+        rigs = [load_rig_config(path) for path in (rig or DEFAULT_RIGS)]
+        tasks = plan_tasks(rigs, chosen)
+        with Progress(console=console, transient=True) as bar:
+            job = bar.add_task(f"{len(tasks)} runs", total=len(tasks))
+            outcomes = run_sweep(tasks, workers, scheduler, progress=lambda _: bar.advance(job))
+        cells = cells_of(outcomes)
+        write_map_csv(cells, out / "regime-map.csv")
+        regimes = {(c.angle, c.frequency, c.voltage): c.regimes for c in cells}
+        typer.echo(
+            f"wrote {out / 'regime-map.csv'} ({len(cells)} cells, {len(outcomes)} runs)",
+            err=True,
+        )
+    for angle in sorted({key[0] for key in regimes}):
+        per_angle = {(f, v): r for (a, f, v), r in regimes.items() if a == angle}
+        distribution_diagram(per_angle, angle, out / f"distribution-{angle:g}deg.png")
+    if compare:
+        scores = score_map(regimes)
+        if not scores:
+            raise ValueError("the map covers none of the thesis tables' cells")
+        for score in scores:
+            per_angle = {(f, v): r for (a, f, v), r in regimes.items() if a == score.angle_deg}
+            agreement_picture(
+                per_angle,
+                THESIS_TABLES[score.angle_deg],
+                score,
+                out / f"agreement-table-{score.table}.png",
             )
-            rigs = [load_rig_config(path) for path in (rig or DEFAULT_RIGS)]
-            tasks = plan_tasks(rigs, chosen)
-            with Progress(console=console, transient=True) as bar:
-                job = bar.add_task(f"{len(tasks)} runs", total=len(tasks))
-                outcomes = run_sweep(tasks, workers, scheduler, progress=lambda _: bar.advance(job))
-            cells = cells_of(outcomes)
-            write_map_csv(cells, out / "regime-map.csv")
-            regimes = {(c.angle, c.frequency, c.voltage): c.regimes for c in cells}
             typer.echo(
-                f"wrote {out / 'regime-map.csv'} ({len(cells)} cells, {len(outcomes)} runs)",
-                err=True,
+                f"table={score.table} angle={score.angle_deg:g} "
+                f"score={score.score:.3f} cells={len(score.cells)} "
+                f"missing={len(score.missing)}"
             )
-        for angle in sorted({key[0] for key in regimes}):
-            per_angle = {(f, v): r for (a, f, v), r in regimes.items() if a == angle}
-            distribution_diagram(per_angle, angle, out / f"distribution-{angle:g}deg.png")
-        if compare:
-            scores = score_map(regimes)
-            if not scores:
-                raise ValueError("the map covers none of the thesis tables' cells")
-            for score in scores:
-                per_angle = {(f, v): r for (a, f, v), r in regimes.items() if a == score.angle_deg}
-                agreement_picture(
-                    per_angle,
-                    THESIS_TABLES[score.angle_deg],
-                    score,
-                    out / f"agreement-table-{score.table}.png",
-                )
-                typer.echo(
-                    f"table={score.table} angle={score.angle_deg:g} "
-                    f"score={score.score:.3f} cells={len(score.cells)} "
-                    f"missing={len(score.missing)}"
-                )

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 from rich.markup import escape
 
-from rig.commands._common import user_errors
+from rig.commands._common import Force, refuse_existing_file
 
 if TYPE_CHECKING:
     from rig.waveforms import SwitchingWaveform
@@ -69,21 +69,24 @@ def waveform(
         float | None,
         typer.Option(help="seconds shown by --preview (default: whole periods, at least 2 s)"),
     ] = None,
+    force: Force = False,
 ) -> None:
-    with user_errors():
-        from rig.waveforms import parse_waveform_spec, require_fits_memory, write_point_file
+    from rig.waveforms import parse_waveform_spec, require_fits_memory, write_point_file
 
-        built = parse_waveform_spec(spec).build()
-        require_fits_memory(built, memory)
-        _print_summary(built, memory)
-        if write_points is not None:
-            write_point_file(write_points, built)
-            typer.echo(f"wrote {built.n_points} points to {write_points}", err=True)
-        if preview is not None:
-            from rig.waveforms.plots import draw_preview
+    for path in (write_points, preview):
+        if path is not None:
+            refuse_existing_file(path, force)
+    built = parse_waveform_spec(spec).build()
+    require_fits_memory(built, memory)
+    _print_summary(built, memory)
+    if write_points is not None:
+        write_point_file(write_points, built)
+        typer.echo(f"wrote {built.n_points} points to {write_points}", err=True)
+    if preview is not None:
+        from rig.waveforms.plots import draw_preview
 
-            draw_preview(built, preview, preview_seconds)
-            typer.echo(f"wrote preview to {preview}", err=True)
+        draw_preview(built, preview, preview_seconds)
+        typer.echo(f"wrote preview to {preview}", err=True)
 
 
 def _print_summary(built: SwitchingWaveform, memory: int) -> None:

@@ -60,8 +60,6 @@ def _export_csv(raw: RawRecording, out: Path) -> list[Path]:
 
 
 def _export_npz(raw: RawRecording, out: Path) -> Path:
-    if out.suffix != ".npz":
-        out = out.with_name(out.name + ".npz")
     out.parent.mkdir(parents=True, exist_ok=True)
     arrays = {}
     for name, columns in raw.streams.items():
@@ -76,7 +74,8 @@ def _export_npz(raw: RawRecording, out: Path) -> Path:
         )
     )
     arrays["metadata_json"] = np.array(json.dumps(_metadata_document(raw)))
-    np.savez_compressed(out, **arrays)
+    with open(out, "wb") as file:  # a path would get ".npz" added: write the name given
+        np.savez_compressed(file, **arrays)
     return out
 
 

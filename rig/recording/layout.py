@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"  # an MCAP file starts and ends with it
 BLOCK_ENCODING = "rig.columns.v1"
 JSON_ENCODING = "json"
 EVENTS_TOPIC = "/events"

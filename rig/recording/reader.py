@@ -23,6 +23,7 @@ from mcap.summary import Summary
 from rig.recording.layout import (
     BLOCK_ENCODING,
     EVENTS_TOPIC,
+    MCAP_MAGIC,
     RECORDING_METADATA,
     SESSION_METADATA,
     RecordingFormatError,
@@ -82,16 +83,30 @@ def open_recording(path: str | Path) -> Iterator[tuple[SeekingReader, Summary, I
             assert isinstance(reader, SeekingReader)
             summary = reader.get_summary()
         except (McapError, ValueError, EOFError, OSError, struct.error) as error:
-            raise RecordingError(
-                f"{path}: not a complete MCAP file ({error}); if the writer "
-                f"was killed, try: rig recover {path}"
-            ) from None
+            raise RecordingError(f"{path}: {_why_unreadable(path, stream, error)}") from None
         if summary is None:
             raise RecordingError(
                 f"{path}: the MCAP file has no summary (not written by "
                 f"rig, or truncated); try: rig recover {path}"
             )
         yield reader, summary, stream
+
+
+def _why_unreadable(path: Path, stream: IO[bytes], error: Exception) -> str:
+    """What is wrong with a file the MCAP reader refused, in the user's terms."""
+    size = stream.seek(0, 2)
+    stream.seek(0)
+    head = stream.read(len(MCAP_MAGIC))
+    if size == 0:
+        return "the file is empty (0 bytes)"
+    if head != MCAP_MAGIC:
+        return f"not an MCAP file (it starts with {head.hex(' ')})"
+    stream.seek(size - len(MCAP_MAGIC))
+    if size < 2 * len(MCAP_MAGIC) or stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+        return (f"the MCAP file is truncated ({size} bytes, no end); if its writer was "
+                f"killed, recover what it holds: rig recover {path}")
+    reason = str(error) or type(error).__name__
+    return f"a damaged MCAP file ({reason})"
 
 
 def load_recording(

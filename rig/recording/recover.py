@@ -31,12 +31,12 @@ from rig.recording.layout import (
     BLOCK_ENCODING,
     EVENTS_TOPIC,
     JSON_ENCODING,
+    MCAP_MAGIC,
     RecordingFormatError,
     StreamLayout,
 )
 from rig.recording.writer import CHUNK_SIZE, PART_SUFFIX
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
 RECOVERY_METADATA = "rig.recovery"
 _RECORD_HEADER = struct.Struct("<BQ")
 _CHUNK_HEADER = struct.Struct("<QQQ")  # message start time, end time, uncompressed size

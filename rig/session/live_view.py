@@ -98,7 +98,7 @@ def render(snapshot: MonitorSnapshot, status: SessionStatus) -> Group:
         motion.add_row("thermal budget", used)
     parts: list[object] = [header, streams, motion]
     if events:
-        parts.append(Panel("\n".join(events), title="events", title_align="left"))
+        parts.append(Panel(Text("\n".join(events)), title="events", title_align="left"))
     parts.append(Text("type a note + Enter to mark the moment", style="dim"))
     return Group(*parts)  # type: ignore[arg-type]
 

@@ -23,6 +23,7 @@ from typing import IO, Any
 
 import numpy as np
 from rich.console import Console
+from rich.markup import escape
 
 from drivers.interfaces import AngleBatch, UploadReport
 from rig.recording import SessionWriter
@@ -176,7 +177,7 @@ class SessionRunner:
     def check_plan(self) -> None:
         """Refuse what the thermal budget cannot allow, before touching any instrument."""
         if self.budget.load_warning:
-            self.console.print(f"[yellow]warning:[/] {self.budget.load_warning}")
+            self.console.print(f"[yellow]warning:[/] {escape(self.budget.load_warning)}")
         self.budget.check_waveform(self.waveform.levels, self.waveform.point_rate)
         self.budget.check_session(self.config.duration_s / self.speed)
 
@@ -325,7 +326,7 @@ class SessionRunner:
     def _step(self, text: str) -> None:
         """A set-up step, shown before the live view starts."""
         self.status.set(phase=text)
-        self.console.print(f"[dim]{self.config.name}:[/] {text}")
+        self.console.print(f"[dim]{escape(self.config.name)}:[/] {escape(text)}")
 
     def _upload(self) -> UploadReport:
         """The waveform to the generator, with a progress bar on a terminal."""
@@ -344,7 +345,7 @@ class SessionRunner:
                 bar.update(task, completed=sent)
 
             report = upload_waveform(self._link, self.waveform, progress=progress)
-        self.console.print(f"[dim]{self.config.name}:[/] {report.note}")
+        self.console.print(f"[dim]{escape(self.config.name)}:[/] {escape(report.note)}")
         return report
 
     def _first_batches(self, read: Callable[[float], AngleBatch]) -> list[AngleBatch]:

@@ -38,7 +38,7 @@ def test_csv_and_npz_hold_the_streams(tmp_path: Path) -> None:
     assert "mark" in (tmp_path / "csv" / "events.csv").read_text()
 
     [archive] = export_session(path, tmp_path / "all", "npz")
-    assert archive.name == "all.npz"
+    assert archive == tmp_path / "all" and archive.is_file()  # the name given, nothing added
     with np.load(archive) as arrays:
         np.testing.assert_array_equal(arrays["encoder_counts"], data.angle.counts)
         np.testing.assert_array_equal(arrays["switching_level"], data.switching.level)

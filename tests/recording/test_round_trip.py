@@ -224,7 +224,7 @@ def test_rejects_bad_samples(tmp_path: Path) -> None:
 def test_not_a_recording(tmp_path: Path) -> None:
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"not an mcap file at all, just some bytes")
-    with pytest.raises(RecordingError, match="not a complete MCAP"):
+    with pytest.raises(RecordingError, match="not an MCAP file"):
         read_session(junk)
     with pytest.raises(FileNotFoundError):
         read_session(tmp_path / "missing.mcap")
