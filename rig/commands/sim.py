@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from rig.commands._common import console
+from rig.commands._common import Force, console, refuse_existing_file
 
 
 def register(app: typer.Typer) -> None:
@@ -38,6 +38,7 @@ def sim(
         float | None,
         typer.Option(help="stop after this many seconds of real time (default: Ctrl-C)", min=0),
     ] = None,
+    force: Force = False,
 ) -> None:
     """Start the twins: an Arduino and an ILD1700 on pseudo-terminals and a Wavetek 75 on a
     VISA TCPIP socket, backed by the rig model. Prints where they are; runs until Ctrl-C."""
@@ -48,6 +49,8 @@ def sim(
     from sim_devices.config import load_twins_config
     from sim_devices.twin_rig import TwinRig
 
+    if endpoints is not None:
+        refuse_existing_file(endpoints, force)
     twins_config = load_twins_config(config)
     twins = TwinRig(twins_config, speed=speed, seed=seed, run_dir=run_dir)
     info = {

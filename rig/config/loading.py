@@ -76,8 +76,12 @@ def load_toml_config(path: str | Path, model: type[ModelT]) -> ModelT:
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: config file not found")
+    text = path.read_text(encoding="utf-8")
+    if not text.strip():  # a failed save, not a choice: defaults are written as a comment
+        raise ConfigError(f"{path}: the file is empty (a config of all defaults can say so in "
+                          "a comment)")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ConfigError(f"{path}: not valid TOML: {error}") from None
     return validate_config(model, data, str(path))

@@ -7,19 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import typer
 from typer.testing import CliRunner
 
-from rig.commands import analyze
+from rig.cli import app
 
 FORCING_HZ = 5.0
-
-
-def _app() -> typer.Typer:
-    app = typer.Typer()
-    app.callback()(lambda: None)  # keep it a command group whatever else is registered
-    analyze.register(app)
-    return app
 
 
 def _write_rotation(path: Path, stop: float = 0.008) -> int:
@@ -49,7 +41,7 @@ def test_analyze_writes_panels_and_summary(tmp_path: Path) -> None:
     touches = _write_rotation(session)
     out = tmp_path / "report"
     result = CliRunner().invoke(
-        _app(), ["analyze", str(session), "--out", str(out), "--stop-position", "0.008"]
+        app, ["analyze", str(session), "--out", str(out), "--stop-position", "0.008"]
     )
     assert result.exit_code == 0, result.output
     summary = json.loads((out / "summary.json").read_text())
@@ -70,7 +62,7 @@ def test_analyze_writes_panels_and_summary(tmp_path: Path) -> None:
 
 
 def test_missing_session_is_a_clean_error(tmp_path: Path) -> None:
-    result = CliRunner().invoke(_app(), ["analyze", str(tmp_path / "none.npz")])
+    result = CliRunner().invoke(app, ["analyze", str(tmp_path / "none.npz")])
     assert result.exit_code == 2
     assert "no such session file" in " ".join(result.output.split())
 
@@ -111,7 +103,7 @@ def test_analyze_reads_a_recording(tmp_path: Path) -> None:
     )
     path = write_session(tmp_path / "oii.mcap", session)
     out = tmp_path / "report"
-    result = CliRunner().invoke(_app(), ["analyze", str(path), "--out", str(out), "--no-lyapunov"])
+    result = CliRunner().invoke(app, ["analyze", str(path), "--out", str(out), "--no-lyapunov"])
     assert result.exit_code == 0, result.output
     summary = json.loads((out / "summary.json").read_text())
     assert summary["regime"] == "OII", summary["reason"]

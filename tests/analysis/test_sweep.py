@@ -7,12 +7,11 @@ import csv
 from pathlib import Path
 
 import pytest
-import typer
 from typer.testing import CliRunner
 
 from rig.analysis.sweep import SweepPlan, plan_tasks
 from rig.analysis.thesis_tables import THESIS_TABLES
-from rig.commands import sweep as sweep_command
+from rig.cli import app
 from rig.config.rig import load_rig_config
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -23,13 +22,6 @@ SMALL = SweepPlan(
     duration_s=25.0,
     sample_rate_hz=200.0,
 )
-
-
-def _app() -> typer.Typer:
-    app = typer.Typer()
-    app.callback()(lambda: None)
-    sweep_command.register(app)
-    return app
 
 
 def test_tasks_cover_the_grid() -> None:
@@ -70,7 +62,7 @@ def test_compare_prints_one_score_per_table(tmp_path: Path) -> None:
     _write_map(path, 45.0, {(3.0, 18.0): "OII"})
     out = tmp_path / "out"
     result = CliRunner().invoke(
-        _app(), ["sweep", "--from-csv", str(path), "--compare", "--out", str(out)]
+        app, ["sweep", "--from-csv", str(path), "--compare", "--out", str(out)]
     )
     assert result.exit_code == 0, result.output
     (line,) = [x for x in result.stdout.splitlines() if x.startswith("table=")]

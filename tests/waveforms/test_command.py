@@ -5,21 +5,14 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-import typer
 from typer.testing import CliRunner
 
+from rig.cli import app
 from rig.commands import waveform as command
 from rig.waveforms import DEFAULT_MEMORY_POINTS, format_points, square, stochastic
 
 
 def run(*args: str) -> tuple[int, str, str]:
-    app = typer.Typer()
-    command.register(app)
-
-    @app.callback()
-    def main() -> None:
-        """Keeps `waveform` a named subcommand."""
-
     result = CliRunner().invoke(app, ["waveform", *args], env={"COLUMNS": "200"})
     return result.exit_code, result.stdout, result.stderr
 
