@@ -4,6 +4,7 @@ the one synchronized clock; raw device times are kept beside them."""
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -53,7 +54,9 @@ class Event:
 
 @dataclass
 class SessionData:
-    start_time_ns: int = 0
+    # A session made here (simulated, imported) starts when it is made, on the host's epoch
+    # clock like a recording: no file the tool writes has times from 1970.
+    start_time_ns: int = field(default_factory=time.time_ns)
     angle: AngleStream | None = None
     switching: SwitchingStream | None = None
     displacement: DisplacementStream | None = None

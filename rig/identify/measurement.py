@@ -12,6 +12,7 @@ recorded. Used to make sessions with known truth (tests, the benchmark, the READ
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -101,7 +102,7 @@ def record(
              "thetadot": result.thetadot, "current": result.current}
     metadata = {"source": "simulation", "model": model.name,
                 "displacement_resolution_m": repr(instruments.laser_resolution_m)}
-    return SessionData(0, streams.get("angle"), streams.get("switching"),
+    return SessionData(time.time_ns(), streams.get("angle"), streams.get("switching"),
                        streams.get("displacement"), [], metadata, truth)
 
 

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -185,7 +186,9 @@ def simulate(
     if duration <= 0:
         raise ValueError("duration must be positive")
     if sample_times is None:
-        sample_times = np.arange(round(duration * sample_rate) + 1) / sample_rate
+        # Not past `duration` (a rounded count would sample beyond the end: NaN).
+        count = math.floor(duration * sample_rate * (1 + 1e-12))
+        sample_times = np.arange(count + 1) / sample_rate
     sample_times = np.ascontiguousarray(sample_times, dtype=float)
     if switching is None:
         edge_times, edge_levels = np.array([0.0]), np.array([0])

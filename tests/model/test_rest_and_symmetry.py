@@ -78,3 +78,11 @@ def test_symmetric_pair_reduces_to_eq_2_1(lossless_model: RigModel) -> None:
     )
     assert np.ptp(result.y) > 1e-3
     assert np.max(np.abs(single.y[0] - result.theta)) < 1e-5
+
+
+def test_samples_never_go_past_the_duration(thesis_model: RigModel) -> None:
+    """A duration off the sample grid (a prediction of a recorded stretch) ends on the last
+    sample inside it, not on one past the end the integrator never reached."""
+    result = simulate(thesis_model, four_hz(), 0.10395, sample_rate=1000, flick=5.0)
+    assert result.t[-1] == 0.103 and np.isfinite(result.theta).all()
+    assert len(simulate(thesis_model, None, 0.1, sample_rate=1000).t) == 101
