@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from rig.analysis.report import Analysis
+from rig.analysis.series import Series
 
 
 def _save(figure: plt.Figure, path: Path) -> Path:
@@ -41,6 +42,44 @@ def _relay_shading(axis: plt.Axes, t: np.ndarray, relay: np.ndarray | None) -> N
         )
 
 
+_EVENT_STYLE = {  # how the session's moments are marked on the time panels
+    "output_on": ("tab:green", "--", "output on"),
+    "output_off": ("tab:red", "--", "output off"),
+    "mark": ("tab:purple", ":", "mark"),
+    "fault": ("black", ":", "fault"),
+}
+
+
+def _session_time_axis(axis: plt.Axes, series: Series) -> None:
+    """Session time from the session's start (as `rig info` and the exports give it), with
+    output on/off, marks and faults drawn where they happened."""
+    shown = set()
+    for at, kind in series.events:
+        color, style, label = _EVENT_STYLE[kind]
+        axis.axvline(at, color=color, ls=style, lw=0.8,
+                     label=None if kind in shown else label)
+        shown.add(kind)
+    axis.set_xlim(min(0.0, float(series.t[0])), float(series.t[-1]))
+    axis.set_xlabel("session time [s]")
+
+
+def _out_of_range_shading(axis: plt.Axes, series: Series) -> int:
+    """Grey bands where the laser gave no valid reading; returns how many grid points."""
+    if series.y_missing is None:
+        return 0
+    axis.fill_between(series.t, 0, 1, where=series.y_missing, color="0.6", alpha=0.35, lw=0,
+                      transform=axis.get_xaxis_transform())
+    return int(series.y_missing.sum())
+
+
+def _title_and_legend(axis: plt.Axes, title: str) -> None:
+    """The title on the left and the legend above the plot on the right, off the data."""
+    axis.set_title(title, loc="left", fontsize=10)
+    if axis.get_legend_handles_labels()[0]:
+        axis.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=4, fontsize=7,
+                    frameon=False, borderaxespad=0.2)
+
+
 def write_panels(analysis: Analysis, directory: Path, title: str = "") -> list[Path]:
     directory.mkdir(parents=True, exist_ok=True)
     series, result = analysis.series, analysis.classification
@@ -52,13 +91,22 @@ def write_panels(analysis: Analysis, directory: Path, title: str = "") -> list[P
     axis.plot(series.t, series.theta, lw=0.7)
     _relay_shading(axis, series.t, series.relay)
     axis.axvline(result.steady_start, color="grey", ls="--", lw=0.8, label="transient ends")
-    axis.set(xlabel="time [s]", ylabel="θ [rad]", title=f"(a) angular displacement {heading}")
-    axis.legend(loc="upper right", fontsize=7)
+    _session_time_axis(axis, series)
+    axis.set(ylabel="θ [rad]")
+    _title_and_legend(axis, f"(a) angular displacement {heading}")
     written.append(_save(figure, directory / "a_time_history.png"))
 
     figure, axis = plt.subplots(figsize=(8, 3.2))
     if series.y is not None:
-        axis.plot(series.t, series.y * 1e3, lw=0.7, color="tab:green")
+        y_mm = series.y * 1e3
+        if series.y_missing is not None:  # no line through what the laser did not see
+            y_mm = np.where(series.y_missing, np.nan, y_mm)
+        axis.plot(series.t, y_mm, lw=0.7, color="tab:green")
+        missing = _out_of_range_shading(axis, series)
+        if missing:
+            axis.plot([], [], color="0.6", alpha=0.5, lw=6,
+                      label=f"no laser reading ({missing / series.sample_rate:.2f} s)")
+        _session_time_axis(axis, series)
         impacts = analysis.impacts.times
         if impacts.size:
             axis.plot(
@@ -68,10 +116,11 @@ def write_panels(analysis: Analysis, directory: Path, title: str = "") -> list[P
                 ms=3,
                 label=f"impacts ({analysis.impacts.method})",
             )
-            axis.legend(loc="upper right", fontsize=7)
     else:
         axis.text(0.5, 0.5, "no displacement recorded", ha="center", transform=axis.transAxes)
-    axis.set(xlabel="time [s]", ylabel="y [mm]", title="(b) vertical displacement")
+        axis.set_xlabel("session time [s]")
+    axis.set(ylabel="y [mm]")
+    _title_and_legend(axis, "(b) vertical displacement")
     written.append(_save(figure, directory / "b_displacement.png"))
 
     figure, axis = plt.subplots(figsize=(5, 4.5))

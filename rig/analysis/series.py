@@ -13,11 +13,15 @@ from scipy.signal import savgol_filter
 from rig.analysis.settings import AnalysisSettings
 from rig.session_data import SessionData
 
+MARKED_EVENTS = ("output_on", "output_off", "mark", "fault")
+
 
 @dataclass
 class Series:
-    """Uniformly sampled record. `theta` is unwrapped [rad]; `y` [m] and `relay` (0/1) are
-    NaN-free where present. `truth` holds a simulator's exact states when known."""
+    """Uniformly sampled record, times in seconds from the session's start. `theta` is
+    unwrapped [rad]; `y` [m] and `relay` (0/1) are NaN-free where present, `y` bridging the
+    stretches where the laser had no valid reading, which `y_missing` marks. `events` are
+    the session's moments worth marking (output on and off, marks, faults)."""
 
     t: np.ndarray
     theta: np.ndarray
@@ -25,6 +29,8 @@ class Series:
     y: np.ndarray | None = None
     relay: np.ndarray | None = None
     impact_times: np.ndarray | None = None
+    y_missing: np.ndarray | None = None
+    events: tuple[tuple[float, str], ...] = ()
 
     @property
     def sample_rate(self) -> float:
@@ -48,6 +54,8 @@ class Series:
             y=None if self.y is None else self.y[keep],
             relay=None if self.relay is None else self.relay[keep],
             impact_times=impacts,
+            y_missing=None if self.y_missing is None else self.y_missing[keep],
+            events=tuple((at, kind) for at, kind in self.events if t_start <= at <= end),
         )
 
 
@@ -90,10 +98,13 @@ def series_from_arrays(
     thetadot: np.ndarray | None = None,
     impact_times: np.ndarray | None = None,
     settings: AnalysisSettings | None = None,
+    y_missing: tuple[np.ndarray, np.ndarray] | None = None,
+    events: tuple[tuple[float, str], ...] = (),
 ) -> Series:
     """Build a `Series` from arrays. `theta` may be wrapped (it is unwrapped). `y` and `relay`
     are either arrays on `t` or (time, values) pairs of their own streams. A given `thetadot`
-    (model truth) is resampled; otherwise θ̇ is estimated from θ."""
+    (model truth) is resampled; otherwise θ̇ is estimated from θ. `y_missing` is (time,
+    True where the laser had no valid reading) of the laser's own samples."""
     settings = settings or AnalysisSettings()
     t = np.asarray(t, dtype=float)
     theta = np.asarray(theta, dtype=float)
@@ -123,6 +134,13 @@ def series_from_arrays(
     relay_grid = on_grid(relay)
     if relay_grid is not None:
         relay_grid = (relay_grid >= 0.5).astype(float)
+    missing_grid = None
+    if y_missing is not None and y_missing[0].size:
+        # A grid point is missing where the laser sample nearest to it had no reading.
+        times, missing = y_missing
+        nearest = np.clip(np.searchsorted(times, grid), 1, len(times) - 1)
+        nearest -= (grid - times[nearest - 1]) < (times[nearest] - grid)
+        missing_grid = np.asarray(missing, bool)[nearest]
     return Series(
         t=grid,
         theta=theta_grid,
@@ -130,15 +148,22 @@ def series_from_arrays(
         y=on_grid(y),
         relay=relay_grid,
         impact_times=None if impact_times is None else np.asarray(impact_times, dtype=float),
+        y_missing=missing_grid if missing_grid is not None and missing_grid.any() else None,
+        events=events,
     )
 
 
 def series_from_session(session: SessionData, settings: AnalysisSettings | None = None) -> Series:
     """The measured angle (or, for a simulated session without an angle stream, the truth)."""
     truth = session.truth or {}
-    displacement = None
-    if session.displacement is not None and session.displacement.time.size:
-        displacement = (session.displacement.time, session.displacement.displacement)
+    displacement = missing = None
+    laser = session.displacement
+    if laser is not None and laser.time.size:
+        displacement = (laser.time, laser.displacement)
+        order = np.argsort(laser.time, kind="stable")
+        missing = (laser.time[order], ~np.isfinite(laser.displacement[order]))
+    events = tuple((event.time, event.kind) for event in session.events
+                   if event.kind in MARKED_EVENTS)
     switching = None
     if session.switching is not None and session.switching.time.size:
         switching = (session.switching.time, session.switching.level.astype(float))
@@ -151,6 +176,8 @@ def series_from_session(session: SessionData, settings: AnalysisSettings | None 
             relay=switching,
             impact_times=impacts,
             settings=settings,
+            y_missing=missing,
+            events=events,
         )
     if "t" in truth and "theta" in truth:
         if displacement is None and "y" in truth:
@@ -165,6 +192,7 @@ def series_from_session(session: SessionData, settings: AnalysisSettings | None 
             thetadot=truth.get("thetadot"),
             impact_times=impacts,
             settings=settings,
+            events=events,
         )
     raise ValueError("session has no angle stream and no model truth: nothing to analyse")
 
