@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/rig demo --out demo-output
+	$(VENV)/bin/rig demo --out demo-output --force   # replaces the last demo's output
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -8,7 +8,7 @@ import math
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from rig.config.loading import StrictModel, load_toml_config
 from rig.waveforms import WaveformSpec
@@ -19,10 +19,22 @@ Device = Literal["encoder", "laser", "awg"]
 
 
 class Flick(StrictModel):
-    """A hand flick of the pendulums: an impulse that adds to θ̇ at a plant time."""
+    """A hand flick of the pendulums: an impulse that adds to θ̇ at a plant time, or a time
+    after the generator's output first goes on (as an experimenter flicks once the support
+    moves: in a session it then falls at the same point of the recording however long the
+    twins took to start)."""
 
-    at_s: float = Field(ge=0, description="plant time of the flick [s]")
+    at_s: float | None = Field(None, ge=0, description="plant time of the flick [s]")
+    after_output_on_s: float | None = Field(
+        None, ge=0, description="time of the flick after the output first goes on [plant s]"
+    )
     dtheta_dot_rad_s: float = Field(description="added angular velocity [rad/s]")
+
+    @model_validator(mode="after")
+    def _one_time(self) -> Flick:
+        if (self.at_s is None) == (self.after_output_on_s is None):
+            raise ValueError("give a flick either at_s or after_output_on_s")
+        return self
 
 
 class PlantConfig(StrictModel):
@@ -46,6 +58,14 @@ class PlantConfig(StrictModel):
         description="(y [m], ẏ [m/s], θ [rad], θ̇ [rad/s], i [A]) at t = 0; none: hanging at rest",
     )
     flicks: tuple[Flick, ...] = Field((), description="scripted flicks")
+    output_on_mains_phase_rad: float | None = Field(
+        None,
+        ge=-math.pi,
+        le=math.pi,
+        description="the output's first switch-on takes effect when the mains reaches this"
+        " phase [rad], so a twin session is the same every time (on the rig it is random,"
+        " and so can be the fate of a flick); none: when commanded",
+    )
     effects: tuple[str, ...] = Field(
         (),
         description="effects of the identification library added to the simulated rig, as"

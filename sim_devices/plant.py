@@ -111,7 +111,14 @@ class Plant:
         self._drives: list[DriveChange] = [DriveChange(0.0, None)]
         self._commanded = _EdgeHistory()
         self._conducting = _EdgeHistory()
-        self._pending_kicks = sorted((f.at_s, f.dtheta_dot_rad_s) for f in config.flicks)
+        self._pending_kicks = sorted(
+            (f.at_s, f.dtheta_dot_rad_s) for f in config.flicks if f.at_s is not None
+        )
+        self._kicks_after_on = [  # scheduled when the output first goes on
+            (f.after_output_on_s, f.dtheta_dot_rad_s)
+            for f in config.flicks if f.after_output_on_s is not None
+        ]
+        self._output_was_on = False
         self._kicks: list[tuple[float, float]] = []
         self._drive_log: list[tuple[float, bool]] = []
         self._stop = threading.Event()
@@ -236,11 +243,25 @@ class Plant:
         off (None). Returns the plant time it takes effect (not before the horizon)."""
         with self._lock:
             effective = max(requested_time, self._latest * self._dt)
+            first_on = signal is not None and not self._output_was_on
+            if first_on and self.config.output_on_mains_phase_rad is not None:
+                effective = self._next_mains_phase(effective, self.config.output_on_mains_phase_rad)
             while self._drives and self._drives[-1].time >= effective:
                 self._drives.pop()
             self._drives.append(DriveChange(effective, signal))
             self._drive_log.append((effective, signal is not None))
+            if first_on:
+                self._output_was_on = True
+                self._pending_kicks += [(effective + after, d) for after, d in self._kicks_after_on]
+                self._pending_kicks.sort()
             return effective
+
+    def _next_mains_phase(self, time: float, phase: float) -> float:
+        """The first plant time from `time` on at which the supply's phase is `phase`."""
+        values = self.model.values
+        omega = 2 * math.pi * values["supply.frequency"]
+        wait = (phase - values["supply.phase"] - omega * time) % (2 * math.pi)
+        return time + wait / omega
 
     def kick(self, delta_theta_dot: float, at: float | None = None) -> float:
         """A flick adding `delta_theta_dot` [rad/s] to θ̇ at plant time `at` (default: as soon

@@ -4,11 +4,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from rig.commands._common import Force, console, refuse_existing_outputs, say
+
+if TYPE_CHECKING:
+    from rig.identify.session_prediction import SessionPrediction
+    from rig.session_data import SessionData
+    from rig.waveforms import SwitchingWaveform
 
 SIMULATION_OUTPUTS = ("simulation.npz", "session.mcap", "simulation.png", "summary.json")
 
@@ -40,6 +45,13 @@ def simulate_command(
         "(rigenc-v1 firmware: 1 kHz, 10-bit, µs stamps); laser noise 1.5 µm at 2.5 kHz")]
         = None,
     seed: Annotated[int, typer.Option(help="seed of the measurement noise (--measured)")] = 0,
+    session: Annotated[Path | None, typer.Option(
+        help="predict this recorded session instead: its waveform in the phase it played and "
+        "its supply voltage, from the state measured in it; --waveform, --duration and "
+        "--flick are then the recording's")] = None,
+    after_on: Annotated[float, typer.Option(
+        min=0, help="with --session: start the prediction this long after output-on [s] "
+        "(after a flick, to predict from the state it left)")] = 0.0,
     force: Force = False,
 ) -> None:
     """Simulate the rig and write, into OUT: simulation.npz (arrays t, y [m], ydot [m/s],
@@ -57,8 +69,14 @@ def simulate_command(
     from rig.waveforms import parse_waveform_spec
 
     refuse_existing_outputs(out, SIMULATION_OUTPUTS, force)
-    rig_config = load_rig_config(config)
-    model = RigModel.from_config(rig_config)
+    model = RigModel.from_config(load_rig_config(config))
+    prediction = recorded = None
+    if session is not None:
+        recorded, switching, prediction = _session_plan(session, after_on)
+        duration, flick = prediction.duration_s, 0.0
+        waveform = f"{switching.label} (from {session.name})"
+        if voltage is None and "supply_voltage_v" in recorded.metadata:
+            voltage = float(recorded.metadata["supply_voltage_v"])
     if voltage is not None:
         model = model.with_voltage(voltage)
     if measured is not None:
@@ -71,22 +89,35 @@ def simulate_command(
 
         chosen, values = parse_effect_spec(spec)
         model = chosen.apply(model, values)
-    switching = parse_waveform_spec(waveform).build()
+    if prediction is None:
+        switching = parse_waveform_spec(waveform).build()
+    else:
+        model = prediction.model(model)
+        if prediction.mains_phase_at_on_rad is None:
+            say("the recording does not say the mains phase at output-on (nothing on the rig "
+                "measures it): the prediction takes the config's, and a flick's fate can turn "
+                "on it", "yellow", "note")
+    initial = None if prediction is None else prediction.initial
     with console.status(f"simulating {duration:g} s of {model.name}…"):
-        result = simulate(model, switching, duration, sample_rate=sample_rate, flick=flick)
+        result = simulate(model, switching, duration, sample_rate=sample_rate, flick=flick,
+                          initial=initial)
     out.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(out / "simulation.npz", **result.as_arrays())
     (out / "session.mcap").unlink(missing_ok=True)  # --force: the writer never overwrites
     if measured is None:
-        session = from_simulation(result)
+        data = from_simulation(result)
     else:
         from rig.identify import record
 
-        session = record(model, switching, duration, INSTRUMENT_PRESETS[measured],
-                         flick=flick, seed=seed)
+        data = record(model, switching, duration, INSTRUMENT_PRESETS[measured],
+                      initial=initial, flick=flick, seed=seed)
+    start_s = 0.0
+    if prediction is not None and recorded is not None:  # on the recording's clock
+        start_s = prediction.start_s
+        data.start_time_ns = recorded.start_time_ns + round(start_s * 1e9)
     write_session(
         out / "session.mcap",
-        session,
+        data,
         {
             "rig_config": config.read_text(),
             "waveform": waveform,
@@ -95,12 +126,15 @@ def simulate_command(
             "supply_voltage_v": repr(model.values["supply.voltage"]),
             "effects_simulated": ", ".join(effect or []) or "none",
             "measured_as": measured or "exact",
+            **({} if session is None else {"predicts": str(session),
+                                           "prediction_start_s": repr(start_s)}),
         },
     )
     plot_time_histories(
         result,
         out / "simulation.png",
         title=f"{model.name}, {waveform}, {model.values['supply.voltage']:g} V",
+        time_offset=start_s,
     )
     turns = float((result.theta[-1] - result.theta[0]) / (2 * np.pi))
     summary = {
@@ -115,9 +149,43 @@ def simulate_command(
         "peak_current_a": float(np.max(np.abs(result.current))),
         "solver": result.stats,
     }
+    if prediction is not None:
+        summary |= {
+            "session": str(session),
+            "start_s": prediction.start_s,
+            "initial_state": dict(zip(("y_m", "ydot_m_s", "theta_rad", "thetadot_rad_s",
+                                       "current_a"), prediction.initial.tolist(), strict=True)),
+            "measured_net_turns": prediction.measured_turns,
+        }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     console.print_json(json.dumps(summary))
+    if prediction is not None:
+        say(f"from {prediction.start_s:.2f} s to {prediction.start_s + duration:.2f} s of "
+            f"{session}: the model predicts {turns:+.1f} net turns, the encoder measured "
+            f"{prediction.measured_turns:+.1f}")
     say(f"wrote {out}/simulation.npz, session.mcap, simulation.png, summary.json")
+
+
+def _session_plan(
+    path: Path, after_on_s: float
+) -> tuple[SessionData, SwitchingWaveform, SessionPrediction]:
+    """The recording, its waveform (attached as a point file) and where to predict it from."""
+    from rig.identify.session_prediction import predict_session
+    from rig.recording import read_attachment, read_session
+    from rig.waveforms import parse_points
+
+    recorded = read_session(path)
+    rate = recorded.metadata.get("waveform_point_rate_hz")
+    try:
+        points = read_attachment(path, "waveform.txt").decode()
+    except KeyError:
+        points = None
+    if points is None or rate is None:
+        raise ValueError(f"{path}: the recording keeps no waveform (waveform.txt and its "
+                         "point rate), so it cannot be predicted")
+    switching = parse_points(points, float(rate), source=f"{path}: waveform.txt",
+                             label=recorded.metadata.get("waveform", ""))
+    return recorded, switching, predict_session(recorded, switching, after_on_s)
 
 
 def register(app: typer.Typer) -> None:

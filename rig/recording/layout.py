@@ -30,6 +30,11 @@ RECORDING_METADATA = "rig.recording"
 RECORDING_END_METADATA = "rig.recording.end"
 
 
+# Session metadata key: the mains phase when the output first went on [rad], where known (the
+# twins can fix it; nothing on the rig measures it).
+MAINS_PHASE_KEY = "mains_phase_at_output_on_rad"
+
+
 def delay_key(stream: str) -> str:
     """Session metadata key of a stream's known sample-to-last-byte delay [s] (taken out of
     the recorded times; an offline refit from the receive times takes it out again)."""

@@ -27,7 +27,7 @@ from rich.markup import escape
 
 from drivers.interfaces import AngleBatch, UploadReport
 from rig.recording import SessionWriter
-from rig.recording.layout import delay_key
+from rig.recording.layout import MAINS_PHASE_KEY, delay_key
 from rig.session.config import TWIN, SessionConfig
 from rig.session.delays import encoder_delay_s, laser_delay_s
 from rig.session.guardian import Guardian, GuardianError
@@ -112,8 +112,11 @@ def _supply_metadata(config: SessionConfig) -> dict[str, str]:
         from sim_devices.twin_rig import plant_model
 
         plant = config.twins_config.plant
-        return {"supply_voltage_v": repr(plant_model(plant).values["supply.voltage"]),
-                "effects_simulated": ", ".join(plant.effects) or "none"}
+        metadata = {"supply_voltage_v": repr(plant_model(plant).values["supply.voltage"]),
+                    "effects_simulated": ", ".join(plant.effects) or "none"}
+        if plant.output_on_mains_phase_rad is not None:  # a prediction of the session needs it
+            metadata[MAINS_PHASE_KEY] = repr(plant.output_on_mains_phase_rad)
+        return metadata
     if config.rig_config is None:
         return {}
     from rig.config.rig import load_rig_config
@@ -185,6 +188,10 @@ class SessionRunner:
 
     def run(self) -> SessionResult:
         self.check_plan()
+        start = datetime.now()
+        path = self.config.output_path(start)
+        if path.exists():  # before the twins or any instrument start
+            raise FileExistsError(f"{path} already exists; choose another output name")
         with contextlib.ExitStack() as stack:
             stack.enter_context(self.budget.locked())
             stack.enter_context(signals_request_stop(self._stop))
@@ -202,28 +209,27 @@ class SessionRunner:
                 )
                 if self._on_twins is not None:
                     self._on_twins(twins)
-            return self._run_with(config, stack)
+            return self._run_with(config, stack, start, path)
         raise AssertionError("unreachable")  # ExitStack does not swallow exceptions
 
-    def _run_with(self, config: SessionConfig, stack: contextlib.ExitStack) -> SessionResult:
-        start = datetime.now()
-        path = config.output_path(start)
-        if path.exists():
-            raise FileExistsError(f"{path} already exists; choose another output name")
+    def _run_with(
+        self, config: SessionConfig, stack: contextlib.ExitStack, start: datetime, path: Path
+    ) -> SessionResult:
         instruments = make_instruments(config)
         guardian_ready = self._spawn_guardian(config, stack)
         # Session time 0: before any instrument is opened, so no sample can precede it.
         clock = self.clock = SessionClock(self.speed)
         identities: dict[str, str] = {}
-        # The generator first, to put its output in a known state (off) before anything else.
+        # The generator first, to put its output in a known state (off) before anything else;
+        # the waveform goes up only once every instrument has answered.
         self._step("connecting to the generator")
         identities["generator"] = self._open(instruments.generator, stack)
         self._link = GeneratorLink(instruments.generator)
-        report = self._upload()
         self._step("connecting to the laser")
         identities["laser"] = self._open(instruments.laser, stack)
         self._step("connecting to the encoder board")
         identities["encoder"] = self._open(instruments.encoder, stack)
+        report = self._upload()
         self._step("recording")
         first_encoder = self._first_batches(instruments.encoder.read)
         delays = _stream_delays(config, identities["encoder"])

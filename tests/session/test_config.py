@@ -80,9 +80,12 @@ def _support_motion_mm(config: SessionConfig) -> np.ndarray:
     if plant.supply_voltage_v is not None:
         model = model.with_voltage(plant.supply_voltage_v)
     edges, levels = config.waveform.build().edges(config.duration_s)
+    # Time 0 is output-on here: a flick timed from it, or one at a plant time, taken as such.
+    flicks = [(f.after_output_on_s if f.at_s is None else f.at_s, f.dtheta_dot_rad_s)
+              for f in plant.flicks]
     changes = sorted(
         [(float(t), "relay", float(level)) for t, level in zip(edges, levels, strict=True)]
-        + [(f.at_s, "kick", f.dtheta_dot_rad_s) for f in plant.flicks if f.at_s < config.duration_s]
+        + [(at, "kick", kick) for at, kick in flicks if at is not None and at < config.duration_s]
         + [(config.duration_s, "end", 0.0)]
     )
     simulation = Simulation(model, initial=np.zeros(5), t0=0.0)

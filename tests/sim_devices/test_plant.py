@@ -159,3 +159,27 @@ def test_paced_by_the_clock(model: RigModel) -> None:
         plant.stop()
     rate = (now - plant_0) / (wall - wall_0)
     assert rate == pytest.approx(10.0, rel=0.05)  # ten plant seconds per second
+
+
+def test_a_flick_after_output_on_and_the_mains_phase_at_switch_on(
+    model: RigModel, waveform: SwitchingWaveform
+) -> None:
+    """A flick timed from output-on lands that long after the output really went on, which
+    with `output_on_mains_phase_rad` is the first moment the mains reaches that phase: the
+    session is then the same however long the twins took to start."""
+    phase = 1.0
+    config = PlantConfig(flicks=(Flick(after_output_on_s=0.2, dtheta_dot_rad_s=5.0),),
+                         output_on_mains_phase_rad=phase)
+    plant = Plant(model, config, PlantClock())
+    plant.advance_to(0.1234)
+    on = plant.set_drive(waveform, 0.1234)
+    omega = 2 * np.pi * model.values["supply.frequency"]
+    assert 0.1234 <= on < 0.1234 + 2 * np.pi / omega
+    assert np.cos(omega * on + model.values["supply.phase"] - phase) == pytest.approx(1.0)
+    plant.set_drive(None, on + 0.1)
+    later = plant.set_drive(waveform, on + 0.15)  # only the first switch-on waits
+    assert later == pytest.approx(on + 0.15)
+    plant.advance_to(on + 0.5)
+    assert plant.truth().kicks == [(pytest.approx(on + 0.2), 5.0)]
+    with pytest.raises(ValueError, match="either at_s or after_output_on_s"):
+        Flick(at_s=1.0, after_output_on_s=1.0, dtheta_dot_rad_s=1.0)
