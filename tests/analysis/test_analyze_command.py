@@ -112,3 +112,30 @@ def test_analyze_reads_a_recording(tmp_path: Path) -> None:
     assert summary["impacts"]["method"] == "deceleration"
     assert summary["impacts"]["count"] == 0  # a smooth sine never decelerates at 40 m/s²
     assert summary["lyapunov"] is None
+
+
+def test_stretches_without_a_laser_reading_are_marked_not_bridged() -> None:
+    """The laser out of range (NaN displacement) shows as missing on the grid, so panel b
+    neither draws a line through it nor pretends the support sat at the range's edge."""
+    from rig.analysis.series import series_from_session
+    from rig.session_data import AngleStream, DisplacementStream, Event, SessionData
+
+    t = np.arange(0.0, 4.0, 1e-3)
+    laser_t = np.arange(0.0, 4.0, 4e-4)
+    y = 0.002 * np.sin(2 * np.pi * laser_t)
+    out = (laser_t >= 2.0) & (laser_t < 2.5)
+    y[out] = np.nan
+    session = SessionData(
+        angle=AngleStream(t, t, np.zeros(t.size, np.int64), 0.1 * np.sin(3 * t)),
+        displacement=DisplacementStream(laser_t, laser_t, np.zeros(laser_t.size, np.int64), y,
+                                        out.astype(np.int64)),
+        events=[Event(1.0, "output_on"), Event(3.0, "mark", {"text": "x"}),
+                Event(3.5, "instruments")],
+    )
+    series = series_from_session(session)
+    assert series.y is not None and np.isfinite(series.y).all()
+    assert series.y_missing is not None
+    inside = (series.t > 2.001) & (series.t < 2.499)
+    outside = (series.t < 1.999) | (series.t > 2.501)
+    assert series.y_missing[inside].all() and not series.y_missing[outside].any()
+    assert series.events == ((1.0, "output_on"), (3.0, "mark"))

@@ -3,9 +3,11 @@
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
+from mcap.reader import make_reader
 
 from rig.recording import read_session
 
@@ -14,6 +16,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_simulate_writes_arrays_plot_session_and_summary(tmp_path: Path) -> None:
     out = tmp_path / "sim"
+    started_ns = time.time_ns()
     done = subprocess.run(
         [
             sys.executable,
@@ -45,6 +48,11 @@ def test_simulate_writes_arrays_plot_session_and_summary(tmp_path: Path) -> None
     assert summary["support_peak_to_peak_mm"] == np.ptp(arrays["y"]) * 1e3
     assert (out / "simulation.png").stat().st_size > 10_000
     session = read_session(out / "session.mcap")
+    # On the host's epoch clock like a recording, not from 1970: every log time in the file.
+    with open(out / "session.mcap", "rb") as file:
+        statistics = make_reader(file).get_summary().statistics  # type: ignore[union-attr]
+    assert abs(statistics.message_start_time - started_ns) < 600e9
+    assert statistics.message_end_time - statistics.message_start_time <= 3.01e9
     np.testing.assert_allclose(session.angle.angle, arrays["theta"])
     np.testing.assert_allclose(session.displacement.displacement, arrays["y"])
 
