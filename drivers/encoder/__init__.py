@@ -3,7 +3,7 @@
 from drivers.encoder.angle import AngleUnwrapper
 from drivers.encoder.board import EncoderBoard, make_decoder
 from drivers.encoder.config import EncoderConfig, load_encoder_config
-from drivers.encoder.legacy import LegacyLineDecoder, sketch_line
+from drivers.encoder.legacy import LegacyLineDecoder, millis_skip_test, sketch_line
 from drivers.encoder.rigenc import RigEncDecoder, encode_frame
 from drivers.encoder.samples import EncoderSamples
 
@@ -17,5 +17,6 @@ __all__ = [
     "encode_frame",
     "load_encoder_config",
     "make_decoder",
+    "millis_skip_test",
     "sketch_line",
 ]

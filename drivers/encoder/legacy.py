@@ -121,8 +121,9 @@ _FIRST_LEAD, _LEAD, _FIELD_START, _AFTER_MINUS, _DIGITS, _ZERO, _CR, _BAD = rang
     _GLITCH_MS,
     _START_SECONDS,
     _UPTIME_HINT_MS,
+    _SKIPS,
     _PARAM_SIZE,
-) = range(7)
+) = range(8)
 
 _HOUR_PATTERN_SECONDS = 65536  # the printed (mins, secs) pattern repeats with the 16-bit wrap
 _NO_LIMIT = np.int64(1) << 62
@@ -194,21 +195,27 @@ def _timer0_overflows(millis: int) -> int:
 
 
 @numba.njit(cache=True)
-def _is_millis(value: int) -> bool:
-    """Whether millis() ever returns `value` (one value in about 42 never comes)."""
+def _is_millis(value: int, skips: int) -> bool:
+    """Whether millis() ever returns `value` (on an Uno one value in about 42 never comes;
+    a board whose millis() counts every millisecond returns all)."""
+    if skips == 0:
+        return True
     overflows = _timer0_overflows(value)
     return overflows + 3 * overflows // 125 == value
 
 
 @numba.njit(cache=True)
-def _board_us(millis: int) -> int:
-    """When the board's clock showed `millis`, to within one Timer0 overflow (1.024 ms): from
-    millis() alone it would be off by 0..2 ms, most of a line period [µs]."""
+def _board_us(millis: int, skips: int) -> int:
+    """When the board's clock showed `millis`, to within one Timer0 overflow (1.024 ms) on an
+    Uno: from millis() alone it would be off by 0..2 ms, most of a line period [µs]. On a
+    board that counts every millisecond, the start of that millisecond."""
+    if skips == 0:
+        return 1000 * millis
     return 1024 * _timer0_overflows(millis)
 
 
 @numba.njit(cache=True)
-def _millis_in_second(second: int, tim: int, floor: int) -> int:
+def _millis_in_second(second: int, tim: int, floor: int, skips: int) -> int:
     """Smallest millis() in [1000·second, 1000·second + 999], at least `floor`, for which the
     sketch prints `tim`; -1 if none. tim = |int16(m) % 1000| fixes m modulo 1000 on each side
     of a 32768 boundary, so there are at most four candidates, less those millis() skips
@@ -219,7 +226,8 @@ def _millis_in_second(second: int, tim: int, floor: int) -> int:
     for block in range(first_block, first_block + 2):
         for residue in ((tim + 65536 * block) % 1000, (65536 * block - tim) % 1000):
             m = base + (residue - base) % 1000
-            if m >= floor and _sketch_tim(m) == tim and _is_millis(m) and (best < 0 or m < best):
+            fits = m >= floor and _sketch_tim(m) == tim and _is_millis(m, skips)
+            if fits and (best < 0 or m < best):
                 best = m
     return best
 
@@ -247,7 +255,7 @@ def _match_time(
         )
         if not (same or straddled):
             continue
-        m = _millis_in_second(k, tim, floor)
+        m = _millis_in_second(k, tim, floor, params[_SKIPS])
         if m < 0 or m > ceiling:
             continue
         if same or m - 1000 * k < params[_GLITCH_MS]:
@@ -464,7 +472,9 @@ def _add_to_pace_fit(fit: np.ndarray, periods: int, gap_us: int) -> int:
 
 
 @numba.njit(cache=True)
-def _count_gap(state: np.ndarray, fit: np.ndarray, millis: int, next_ms: int, line: int) -> None:
+def _count_gap(
+    state: np.ndarray, fit: np.ndarray, millis: int, next_ms: int, line: int, skips: int
+) -> None:
     """Before handing out the sample of `line` at `millis` (the board's own clock), the line
     after it being at `next_ms`: count the lines lost since the last sample from the board
     time between them, where the rejected lines seen undercount them (a run of lost bytes
@@ -472,8 +482,9 @@ def _count_gap(state: np.ndarray, fit: np.ndarray, millis: int, next_ms: int, li
     gap is timed by the lines next to it (a phase of the pace), not by one line alone: one
     line's Timer0 overflow leaves its time uncertain by 1.024 ms, most of half a period."""
     period_us = state[_LOCAL_PERIOD_US]
-    board_us = _board_us(millis) + 512  # the middle of its overflow
-    after_us = (board_us + _board_us(next_ms) + 512 - period_us) // 2
+    half = 512 if skips else 500
+    board_us = _board_us(millis, skips) + half  # the middle of its overflow
+    after_us = (board_us + _board_us(next_ms, skips) + half - period_us) // 2
     if state[_LAST_OUT_LINE] >= 0:
         # Adjacent lines are a period apart but for a line lost without a trace: measured from
         # the last line itself, that holds however far off the period still is.
@@ -506,7 +517,7 @@ def _count_gap(state: np.ndarray, fit: np.ndarray, millis: int, next_ms: int, li
 
 @numba.njit(cache=True)
 def _hand_out_pending(
-    state: np.ndarray, fit: np.ndarray, m: int, m_alt: int, out: np.ndarray, n: int
+    state: np.ndarray, fit: np.ndarray, m: int, m_alt: int, out: np.ndarray, n: int, skips: int
 ) -> int:
     """The line after the pending one is good (at `m`, or maybe `m_alt`): hand the pending
     line out unless it came after a bad line, its time stays ambiguous, or it is off the line
@@ -518,11 +529,11 @@ def _hand_out_pending(
         # Lines come at a steady pace: the time the neighbours imply is their midpoint, or one
         # line period before the next line when the one before is unknown.
         if prev_ms >= 0:
-            twice_expected_us = _board_us(prev_ms) + _board_us(m)
+            twice_expected_us = _board_us(prev_ms, skips) + _board_us(m, skips)
         else:
-            twice_expected_us = 2 * _board_us(m) - state[_PERIOD_NS] // 500
-        first_off = abs(2 * _board_us(pending_ms) - twice_expected_us)
-        other_off = abs(2 * _board_us(other) - twice_expected_us)
+            twice_expected_us = 2 * _board_us(m, skips) - state[_PERIOD_NS] // 500
+        first_off = abs(2 * _board_us(pending_ms, skips) - twice_expected_us)
+        other_off = abs(2 * _board_us(other, skips) - twice_expected_us)
         if abs(first_off - other_off) < 2 * _CANDIDATE_MARGIN_US:
             # The bytes cannot tell (neighbours mirror-symmetric about a 16-bit turn). Without
             # this line's time the next one cannot be checked against the pace: drop it too.
@@ -543,13 +554,14 @@ def _hand_out_pending(
     # next line as well, which may be the splice instead.
     before_ms, periods = (prev_ms, 2) if prev_ms >= 0 else (pending_ms, 1)
     next_ms = m
-    if _periods(state, _board_us(m) - _board_us(before_ms)) != periods:
+    before_us = _board_us(before_ms, skips)
+    if _periods(state, _board_us(m, skips) - before_us) != periods:
         next_ms = m_alt  # the next line may itself be at its other candidate
-    if next_ms < 0 or _periods(state, _board_us(next_ms) - _board_us(before_ms)) != periods:
+    if next_ms < 0 or _periods(state, _board_us(next_ms, skips) - before_us) != periods:
         _count_dropped(state, 1)
         state[_PREV_BAD] = 1
         return n
-    _count_gap(state, fit, pending_ms, next_ms, state[_P_LINE])
+    _count_gap(state, fit, pending_ms, next_ms, state[_P_LINE], skips)
     out[n, 0] = pending_ms + state[_OFFSET_MS]
     state[_LAST_OUT_MS] = out[n, 0]
     out[n, 1] = state[_P_COUNT]
@@ -582,7 +594,7 @@ def _end_of_line(
         state[_PREV_MS] = -1
         return n
     if state[_PENDING] == 1:
-        n = _hand_out_pending(state, fit, m, alt, out, n)
+        n = _hand_out_pending(state, fit, m, alt, out, n, params[_SKIPS])
     state[_PENDING] = 1
     state[_P_MS] = m
     state[_P_ALT_MS] = alt
@@ -664,6 +676,23 @@ def _decode_lines(
     return n
 
 
+@numba.njit(cache=True)
+def _uno_never_prints(millis: np.ndarray) -> int:
+    count = 0
+    for value in millis:
+        if not _is_millis(value, 1):
+            count += 1
+    return count
+
+
+def millis_skip_test(millis: np.ndarray) -> tuple[int, float]:
+    """Stamps decoded without assuming the Uno's skipping: (how many of them an Uno's millis()
+    never returns, how many a board that counts every millisecond would show on average).
+    An Uno shows none; the other kind about one stamp in 42."""
+    values = np.asarray(millis, dtype=np.int64)
+    return int(_uno_never_prints(values)), len(values) * 3 / 128
+
+
 class LegacyLineDecoder:
     """Incremental decoder of the legacy line stream: feed it bytes as they come."""
 
@@ -678,6 +707,7 @@ class LegacyLineDecoder:
         switching_threshold: int = 512,
         uptime_hint_ms: int = 0,
         line_period_us: int = SKETCH_LINE_PERIOD_US,
+        millis_skips: bool = True,
     ) -> None:
         self._params = np.zeros(_PARAM_SIZE, dtype=np.int64)
         self._params[_MAX_STEP_MS] = max_step_ms
@@ -686,6 +716,7 @@ class LegacyLineDecoder:
         self._params[_GLITCH_MS] = glitch_ms
         self._params[_START_SECONDS] = SKETCH_START_SECONDS
         self._params[_UPTIME_HINT_MS] = uptime_hint_ms
+        self._params[_SKIPS] = 1 if millis_skips else 0
         self._state = np.zeros(_STATE_SIZE, dtype=np.int64)
         self._state[_PHASE] = _FIRST_LEAD
         self._state[_PREV_MS] = -1

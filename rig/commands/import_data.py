@@ -44,6 +44,9 @@ def legacy(
         help="+1 if the reading grows as the support goes up, -1 if it shrinks")] = 1,
     max_offset: Annotated[float, typer.Option(
         help="largest start-time difference between the two captures searched [s]")] = 30.0,
+    offset: Annotated[float | None, typer.Option(
+        help="how much later the Arduino capture started than the laser's [s], when known "
+        "(to within 50 ms); the alignment refines it [default: searched]")] = None,
     arduino_clock_ppm: Annotated[float | None, typer.Option(
         help="how fast the board's clock runs [ppm], for an Arduino capture alone; an import "
         "with the laser capture measures it (arduino_clock_ppm) [default: taken as exact]")]
@@ -84,7 +87,7 @@ def legacy(
     points = read_point_file(waveform, point_rate) if waveform is not None else None
     data, report, alignment = import_legacy(
         arduino, laser, settings, points, max_offset, model=RigModel.from_config(config),
-        arduino_clock_ppm=arduino_clock_ppm)
+        arduino_clock_ppm=arduino_clock_ppm, offset_s=offset)
     sources = {k: str(v) for k, v in (("arduino", arduino), ("laser", laser),
                                       ("waveform", waveform)) if v is not None}
     write_session(out, data, {"rig": config.name, **{f"file_{k}": v for k, v in

@@ -118,9 +118,12 @@ def draw_physics(rng: np.random.Generator) -> Physics:
         stiffness=_u(rng, 200.0, 420.0), damping_y=_u(rng, 0.1, 0.5),
         coulomb_y=_u(rng, 0.05, 0.3), damping_theta=_u(rng, 0.3e-5, 3e-5),
         coulomb_theta=_u(rng, 0.5e-3, 2.5e-3), impact_height=_u(rng, 0.012, 0.03),
-        inductance_base=_u(rng, 1e-3, 4e-3), inductance_area=_u(rng, 0.3, 1.5) * 2.8e-5,
-        inductance_width=(width := _u(rng, 0.007, 0.014)),
-        gap_at_rest=width * _u(rng, 0.3, 0.6),
+        # The swing A/(B√(π/2)) of 0.5–3 mH over a Gaussian 20–45 mm wide, the conductor
+        # at rest 0.7–1.1 widths out (the pull grows as it rises, as on the thesis's rig).
+        inductance_base=_u(rng, 1e-3, 4e-3),
+        inductance_width=(width := _u(rng, 0.02, 0.045)),
+        inductance_area=_u(rng, 0.5e-3, 3e-3) * width * math.sqrt(math.pi / 2),
+        gap_at_rest=width * _u(rng, 0.7, 1.1),
         resistance=_u(rng, 0.5, 5.0), mains_hz=_u(rng, 49.95, 50.05),
         mains_phase=_u(rng, -math.pi, math.pi),
     )
@@ -311,14 +314,14 @@ def driven(seed: int, directory: Path, duration_s: float = 40.0, board: str | No
 def free_vibration(seed: int, directory: Path, duration_s: float = 10.0,
                    release_height_m: float | None = None, held_s: float | None = None,
                    physics: Physics | None = None, with_arduino: bool = False,
-                   faults: bool = True) -> Capture:
+                   faults: bool = True, board: str | None = None) -> Capture:
     """The support held up by hand, then let go: it rings down and dry friction stops it
     within a few cycles (the pendulums hang on it as in the model). Laser capture (and the
     Arduino's, `with_arduino`); `held_s` of holding before the release."""
     rng = np.random.default_rng(seed)
     drawn = draw_physics(rng)
     base = physics if physics is not None else drawn
-    setup = draw_setup(rng)
+    setup = draw_setup(rng, board)
     height = release_height_m if release_height_m is not None else _u(rng, 3e-3, 8e-3)
     hold = held_s if held_s is not None else _u(rng, 0.5, 2.0)
     release = setup.laser_start_s + hold
@@ -348,13 +351,14 @@ def free_vibration(seed: int, directory: Path, duration_s: float = 10.0,
 
 def free_decay(seed: int, directory: Path, duration_s: float = 20.0,
                release_angle_rad: float | None = None, held_s: float | None = None,
-               physics: Physics | None = None, faults: bool = True) -> Capture:
+               physics: Physics | None = None, faults: bool = True,
+               board: str | None = None) -> Capture:
     """The support clamped, the pendulum held at `release_angle_rad` from hanging (about
     135°) and let go: an Arduino capture of the swing decaying."""
     rng = np.random.default_rng(seed)
     drawn = draw_physics(rng)
     base = physics if physics is not None else drawn
-    setup = draw_setup(rng)
+    setup = draw_setup(rng, board)
     angle = release_angle_rad if release_angle_rad is not None else math.radians(
         _u(rng, 100.0, 150.0))
     hold = held_s if held_s is not None else _u(rng, 0.5, 2.0)

@@ -30,7 +30,7 @@ def test_energy_is_conserved_with_the_losses_off() -> None:
 def test_files_read_back_as_written(tmp_path: Path) -> None:
     capture = free_vibration(5, tmp_path, duration_s=4.0, with_arduino=True)
     samples = LegacyLineDecoder().feed(capture.arduino.read_bytes())
-    assert capture.setup.board == UNO or samples.dropped > 0  # the decoder assumes an Uno
+    assert samples.dropped <= 3 or capture.setup.board != UNO
     plant = capture.plant_time_of_arduino(samples.device_time_s)
     theta = capture.trajectory.theta(plant)
     reading = np.floor(capture.reading(theta)) % 1024

@@ -40,6 +40,11 @@ DETECTOR_CENTRE = 0.5
 MIN_OPENINGS = 8
 FINE_SPAN_S = 0.25  # [s] searched about the coarse offset (clock drift over a capture)
 BLOCKS = 4
+COARSE_RATE_HZ = 500.0  # the coarse search's grid (the detector is 20 ms wide)
+RIPPLE_PERIOD_S = 0.01  # the pull's ripple at twice the 50 Hz mains
+MAX_RATE_PPM = 6000.0  # an Uno's ceramic resonator: up to ±0.5 %
+USE_COUPLING = False
+GIVEN_OFFSET_SPAN_S = 0.05  # [s] searched about an offset the user gives
 BOOTSTRAP = 200
 DECISIVE_Z, DECISIVE_MARGIN = 5.0, 3.0
 
@@ -130,7 +135,8 @@ def _local_offset(steps: np.ndarray, rate: float, edges: np.ndarray, signs: np.n
     return best / rate, float(np.std(boot)) / rate
 
 
-def _coupling_choice(offset: float, rate_ppm: float, period: float, max_offset_s: float,
+def _coupling_choice(offset: float, rate_ppm: float, period: float, centre_s: float,
+                     max_offset_s: float,
                      acceleration: np.ndarray, external: np.ndarray, laser_rate: float,
                      coupling: tuple[np.ndarray, np.ndarray]) -> tuple[float, str]:
     """Among offsets a whole forcing period apart (a periodic switching cannot tell them
@@ -152,7 +158,7 @@ def _coupling_choice(offset: float, rate_ppm: float, period: float, max_offset_s
     candidates, scores = [], []
     for k in range(-count, count + 1):
         trial = offset + k * period * scale
-        if abs(trial) > max_offset_s:
+        if abs(trial - centre_s) > max_offset_s:
             continue
         arduino_t = (laser_t - trial) / scale
         inside = (arduino_t >= times[0]) & (arduino_t <= times[-1])
@@ -175,21 +181,6 @@ def _coupling_choice(offset: float, rate_ppm: float, period: float, max_offset_s
                     f"choose (z = {best:.1f} against {second:.1f})")
 
 
-def _alias_z(steps: np.ndarray, rate: float, edges: np.ndarray, signs: np.ndarray,
-             offset: float, alias: float) -> float:
-    """How clearly `offset` beats `alias`: the sum over edges of the difference of their
-    step scores over its root sum of squares (a paired test; the aliases of a periodic
-    switching differ only at edges near where the drive starts or stops)."""
-    def contributions(at: float) -> np.ndarray:
-        positions = np.round((edges + at) * rate).astype(np.int64)
-        inside = (positions >= 0) & (positions < len(steps))
-        return np.where(inside, steps[np.clip(positions, 0, len(steps) - 1)], 0.0) * signs
-
-    difference = contributions(offset) - contributions(alias)
-    spread = math.sqrt(float(np.sum(difference**2)))
-    return float(np.sum(difference)) / spread if spread > 0 else 0.0
-
-
 def _rate_line(centres: np.ndarray, offsets: np.ndarray, errors: np.ndarray
                ) -> tuple[float, float, float, float, float]:
     """(reference time, offset there, slope, their standard errors) of a weighted line
@@ -206,20 +197,95 @@ def _rate_line(centres: np.ndarray, offsets: np.ndarray, errors: np.ndarray
     return reference, offset, slope, offset_error, 1.0 / math.sqrt(moment)
 
 
+def ripple_power(acceleration: np.ndarray, rate: float) -> np.ndarray:
+    """The acceleration's power above the support's motion, averaged over a mains ripple
+    period: the pull ∝ i² ripples at twice the mains frequency while the coil conducts, and
+    nothing else on the support does (the springs, the pendulums' reaction and the motion are
+    slow), whatever the relay does at its edges. Demodulated at 100 Hz and averaged over two
+    ripple periods: the laser's broadband noise mostly falls outside that narrow band."""
+    width = max(2, round(2 * RIPPLE_PERIOD_S * rate))
+    box = np.full(width, 1.0 / width)
+    carrier = np.exp(-2j * math.pi * np.arange(len(acceleration)) / (RIPPLE_PERIOD_S * rate))
+    return np.abs(fftconvolve(acceleration * carrier, box, mode="same")) ** 2
+
+
+def _coarse(power: np.ndarray, rate: float, edge_times: np.ndarray, edge_levels: np.ndarray,
+            arduino_end: float, centre_s: float, span_s: float, max_rate_ppm: float,
+            period: float) -> tuple[float, float, float]:
+    """(offset at the Arduino capture's start [s], rate difference) at which the laser's
+    ripple power best follows the switching level the Arduino recorded, over its whole span:
+    a laser that shows the coil conducting where the Arduino says off (before the drive
+    started, say) counts against an offset, so whole forcing periods are told apart when
+    either capture saw the drive start or stop. A grid of offsets within `span_s` of
+    `centre_s` and of rate differences within ±max_rate_ppm (the Uno's resonator can be off
+    by 0.5 %, which over a long capture moves its end a forcing period). The third value:
+    how clearly the offset beats those a forcing `period` either side (a paired z over the
+    samples where the two templates differ, their correlation over one ripple period
+    allowed for; inf when not periodic)."""
+    decimate = max(1, round(rate / COARSE_RATE_HZ))
+    coarse = power[: len(power) // decimate * decimate].reshape(-1, decimate).mean(axis=1)
+    coarse = coarse - np.median(coarse)
+    coarse_rate = rate / decimate
+    start = float(edge_times[0])
+    duration = max(arduino_end - start, 1.0)
+    grid = start + np.arange(int(duration * coarse_rate)) / coarse_rate
+    level = edge_levels[np.searchsorted(edge_times, grid, side="right") - 1].astype(float)
+    level -= level.mean()
+    step_ppm = 1e6 * 0.5 / (coarse_rate * duration)  # half a coarse sample over the capture
+    best = (centre_s, 0.0, -math.inf)
+    for r in 1e-6 * np.arange(-max_rate_ppm, max_rate_ppm + step_ppm, step_ppm):
+        stretched = np.arange(0.0, duration * (1.0 + r), 1.0 / coarse_rate)
+        template = np.interp(stretched / (1.0 + r), grid - start, level)
+        score = correlate(coarse, template, mode="full", method="fft")
+        lags = correlation_lags(len(coarse), len(template), mode="full") / coarse_rate - start
+        allowed = np.abs(lags - centre_s) <= span_s
+        if not allowed.any():
+            continue
+        k = int(np.argmax(np.where(allowed, score, -np.inf)))
+        if score[k] > best[2]:
+            best = (float(lags[k]), float(r), float(score[k]))
+    if not math.isfinite(best[2]):
+        raise ValueError(
+            f"the captures do not overlap at any offset within {span_s:g} s of the "
+            f"difference between their starts ({centre_s:.3f} s); give --max-offset or "
+            "--offset")
+    offset, r = best[0], best[1]
+    if period <= 0:
+        return offset, r, math.inf
+    laser_t = np.arange(len(coarse)) / coarse_rate
+
+    def template(at: float) -> np.ndarray:
+        arduino_t = start + (laser_t - at - start) / (1.0 + r)
+        inside = (arduino_t >= start) & (arduino_t <= arduino_end)
+        return np.where(inside, np.interp(arduino_t, grid, level), 0.0)
+
+    correlated = max(1.0, 2 * RIPPLE_PERIOD_S * coarse_rate)
+    chosen = template(offset)
+    z = math.inf
+    for k in (-1, 1):
+        contribution = coarse * (chosen - template(offset + k * period * (1.0 + r)))
+        spread = math.sqrt(correlated * float(np.sum(contribution**2)))
+        z = min(z, float(np.sum(contribution)) / spread if spread > 0 else 0.0)
+    return offset, r, z
+
+
 def align(edge_times: np.ndarray, edge_levels: np.ndarray, displacement: np.ndarray,
-          laser_rate: float, max_offset_s: float, seed: int = 0,
+          laser_rate: float, max_offset_s: float, centre_s: float = 0.0, seed: int = 0,
           coupling: tuple[np.ndarray, np.ndarray] | None = None,
-          support: tuple[float, float] = (0.0, 0.0)) -> Alignment:
+          support: tuple[float, float] = (0.0, 0.0),
+          max_rate_ppm: float = MAX_RATE_PPM, arduino_end: float | None = None) -> Alignment:
     """Offset and rate of the laser clock against the Arduino's, from the switching edges
     (Arduino time; the first entry is the level at the start) and the laser's displacement
-    samples (index / laser_rate = laser time). `coupling`: (Arduino times, the support
+    samples (index / laser_rate = laser time). The offset is searched within `max_offset_s`
+    of `centre_s` (the difference between the captures' starts, or the user's offset), the
+    rate difference within ±max_rate_ppm. `coupling`: (Arduino times, the support
     acceleration the pendulums' reaction causes), to choose between offsets a forcing period
     apart when the switching is periodic; `support`: (k/ΣM [1/s²], c/ΣM [1/s]) of the
-    support, to turn the laser's motion into the acceleration acting on it."""
+    support, to turn the laser's motion into the acceleration acting on it. Raises
+    ValueError, saying why, when the data do not determine the offset."""
     edges, levels = edge_times[1:], edge_levels[1:]
     on = edges[levels == 1]
     opening = levels == 0
-    signs = np.where(levels == 1, 1.0, -1.0)
     if opening.sum() < MIN_OPENINGS:
         raise ValueError(f"only {int(opening.sum())} relay openings in the Arduino capture: "
                          f"too few (at least {MIN_OPENINGS}) to align the laser capture on "
@@ -227,22 +293,25 @@ def align(edge_times: np.ndarray, edge_levels: np.ndarray, displacement: np.ndar
     rng = np.random.default_rng(seed)
     acceleration = acceleration_of(displacement, laser_rate)
     steps = step_response(acceleration, laser_rate)
-    # Coarse: all lags at once, every edge as a signed impulse on the laser grid.
-    shift = math.ceil(max_offset_s * laser_rate)
-    positions = np.round(edges * laser_rate).astype(np.int64)
-    first = int(positions.min())
-    impulses = np.zeros(int(positions.max()) - first + 1)
-    np.add.at(impulses, positions - first, signs)
-    score = correlate(steps, impulses, mode="full", method="fft")
-    lags = correlation_lags(len(steps), len(impulses), mode="full") - first
-    allowed = np.abs(lags) <= shift
-    coarse = lags[allowed][np.argmax(score[allowed])] / laser_rate
+    end = float(edges[-1]) if arduino_end is None else arduino_end
+    period = float(np.median(np.diff(on))) if len(on) > 2 else 0.0
+    periodic = period > 0 and np.ptp(np.diff(on)) < 0.05 * period
+    coarse_at_start, coarse_rate, alias_z = _coarse(
+        ripple_power(acceleration, laser_rate), laser_rate, edge_times, edge_levels, end,
+        centre_s, max_offset_s, max_rate_ppm, period if periodic else 0.0)
+    coarse = coarse_at_start + coarse_rate * (float(edges[0]) - float(edge_times[0]))
+    # On the coarse rate the edges drift no more than a few ms against the laser; the fine
+    # search stays well inside one forcing period, so it cannot slip to an alias.
+    fine_span = min(FINE_SPAN_S, 0.3 * period) if periodic else FINE_SPAN_S
+    # Edge times as the coarse rate puts them on the laser's clock, about the first edge.
+    first_edge = float(edges[0])
+    scaled = first_edge + (edges - first_edge) * (1.0 + coarse_rate)
     # Fine: the openings per block, then a line through the blocks (the rate difference).
     # Only openings the laser saw, with the search span around them, count: one outside
     # would add nothing to its block's offset yet move the block's centre.
-    seen = ((edges + coarse - FINE_SPAN_S) * laser_rate >= 0) & (
-        (edges + coarse + FINE_SPAN_S) * laser_rate <= len(steps) - 1)
-    openings = edges[opening & seen]
+    seen = ((scaled + coarse - fine_span) * laser_rate >= 0) & (
+        (scaled + coarse + fine_span) * laser_rate <= len(steps) - 1)
+    openings = scaled[opening & seen]
     if len(openings) < MIN_OPENINGS:
         raise ValueError(f"only {len(openings)} relay openings fall inside the laser capture: "
                          f"too few (at least {MIN_OPENINGS}) to align the captures on them")
@@ -251,45 +320,64 @@ def align(edge_times: np.ndarray, edge_levels: np.ndarray, displacement: np.ndar
     centres, offsets, errors = [], [], []
     for block in blocks:
         offset, error = _local_offset(steps, laser_rate, openings[block],
-                                      -np.ones(len(block)), coarse, FINE_SPAN_S, rng)
+                                      -np.ones(len(block)), coarse, fine_span, rng)
         centres.append(float(np.mean(openings[block])))
         offsets.append(offset)
         errors.append(max(error, 0.25 / laser_rate))
-    reference, offset, slope, offset_error, slope_error = _rate_line(
+    reference_s, offset_s, slope_s, offset_error, slope_error = _rate_line(
         *map(np.array, (centres, offsets, errors)))
+    # Back from the scaled edges to Arduino time: laser = e + r (e − e0) + offset_s +
+    # slope_s·(scaled(e) − reference_s), r the coarse rate and e0 the first edge.
+    reference = first_edge + (reference_s - first_edge) / (1.0 + coarse_rate)
+    offset = offset_s + coarse_rate * (reference - first_edge)
+    slope = coarse_rate + slope_s * (1.0 + coarse_rate)
+    slope_error *= 1.0 + coarse_rate
     offset0 = offset - slope * reference  # at Arduino time 0
     # The closings' lag behind the openings, both on the fitted rate (reported, not used).
     scale = 1.0 + slope
     closing_lag, closing_error = math.nan, math.nan
-    closings = edges[~opening & seen]
+    closings = edges[~opening][seen[~opening]]
     if len(closings) >= MIN_OPENINGS:
         at_close = _local_offset(steps, laser_rate, closings * scale,
-                                 np.ones(len(closings)), offset0, 0.05, rng)
-        at_open = _local_offset(steps, laser_rate, openings * scale,
-                                -np.ones(len(openings)), offset0, 0.05, rng)
+                                 np.ones(len(closings)), offset0, min(0.05, fine_span), rng)
+        at_open = _local_offset(steps, laser_rate, edges[opening & seen] * scale,
+                                -np.ones(int((opening & seen).sum())), offset0,
+                                min(0.05, fine_span), rng)
         closing_lag = at_close[0] - at_open[0]
         closing_error = math.hypot(at_close[1], at_open[1])
     note = ""
-    period = float(np.median(np.diff(on))) if len(on) > 2 else 0.0
-    periodic = period > 0 and np.ptp(np.diff(on)) < 0.05 * period
-    ambiguous = periodic and min(_alias_z(steps, laser_rate, edges, signs, coarse,
-                                          coarse + k * period) for k in (-1, 1)) < DECISIVE_Z
-    if ambiguous and coupling is None:
-        note = (f"; AMBIGUOUS by whole forcing periods ({period:.4g} s): the switching is "
-                "periodic over the overlap (start the drive inside both captures)")
-    elif ambiguous and coupling is not None:
+    # Only an alias inside the span searched can be confused with the offset found.
+    alias_searched = any(abs(coarse_at_start + k * period - centre_s) <= max_offset_s
+                         for k in (-1, 1))
+    ambiguous = periodic and alias_searched and alias_z < DECISIVE_Z
+    # The pendulums' reaction picked wrong periods with confidence on captures from other
+    # set-ups (a pendulum locked to the forcing reacts periodically too): without the drive's
+    # start or stop in the data the import refuses rather than guess.
+    if ambiguous and (coupling is None or not USE_COUPLING):
+        raise ValueError(
+            f"the offset between the captures is ambiguous by whole forcing periods "
+            f"({period:.4g} s): the switching is periodic over the overlap and neither "
+            "capture saw the drive start or stop; give --offset (the Arduino capture's start "
+            f"after the laser's [s], to within {1e3 * GIVEN_OFFSET_SPAN_S:.0f} ms) or start "
+            "the drive inside both captures")
+    if ambiguous and coupling is not None and USE_COUPLING:
         filled = _filled(displacement)
         window = max(7, round(0.006 * laser_rate) | 1)
         y = savgol_filter(filled, window, 2, delta=1.0 / laser_rate)
         ydot = savgol_filter(filled, window, 2, deriv=1, delta=1.0 / laser_rate)
         external = acceleration + support[0] * (y - np.mean(y)) + support[1] * ydot
-        chosen, note = _coupling_choice(offset0, 1e6 * slope, period, max_offset_s,
+        chosen, note = _coupling_choice(offset0, 1e6 * slope, period, centre_s, max_offset_s,
                                         acceleration, external, laser_rate, coupling)
+        if "AMBIGUOUS" in note:
+            raise ValueError(
+                "the offset between the captures is" + note.split("AMBIGUOUS", 1)[1]
+                + "; give --offset (the Arduino capture's start after the laser's [s], to "
+                f"within {1e3 * GIVEN_OFFSET_SPAN_S:.0f} ms)")
         offset += chosen - offset0
     return Alignment(
         reference, offset, offset_error, 1e6 * slope, 1e6 * slope_error, len(openings),
         closing_lag_s=closing_lag, closing_lag_stderr_s=closing_error,
-        ambiguous_period_s=period if "AMBIGUOUS" in note else 0.0,
+        ambiguous_period_s=0.0,
         method=f"the support's acceleration step down at {len(openings)} relay openings "
         f"(step detector, {len(blocks)} blocks, bootstrap over edges), assuming the relay "
         "stops conducting when commanded off"

@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 from scipy.signal import savgol_filter
 
-from drivers.encoder import AngleUnwrapper, LegacyLineDecoder
+from drivers.encoder import AngleUnwrapper, LegacyLineDecoder, millis_skip_test
 from drivers.ild1700 import BinaryValueDecoder, digits_to_mm, flags_of
-from rig.identify.imports.alignment import Alignment, align
+from rig.identify.imports.alignment import GIVEN_OFFSET_SPAN_S, Alignment, align
 from rig.identify.imports.pacing import paced_times
 from rig.identify.initial import rest_level
 from rig.identify.measured import Signal, switching_edges
@@ -78,9 +78,33 @@ class ArduinoCapture:
     dropped: int
 
 
-def read_arduino_text(path: str | Path, switching_threshold: int = 512) -> ArduinoCapture:
+# Fewer stamps than this many an Uno would never print, expected of a board that counts every
+# millisecond, leave the board's kind undecided (an Uno is assumed, and said).
+BOARD_TEST_MIN_EXPECTED = 10.0
+
+
+def board_kind(data: bytes) -> tuple[bool, str]:
+    """Whether the board's millis() skips a value about every 42 ms (an Uno's Timer0) or
+    counts every millisecond, from the capture itself: decoded without assuming either, an
+    Uno's stamps never show the values it skips, the other kind's show one in 42. Returns
+    (skips, what the test saw)."""
+    stamps = np.round(1e3 * LegacyLineDecoder(millis_skips=False).feed(data).device_time_s)
+    impossible, expected = millis_skip_test(stamps)
+    seen = f"{impossible} of {len(stamps)} stamps are values an Uno's millis() skips"
+    if expected < BOARD_TEST_MIN_EXPECTED:
+        return True, f"assumed an Uno (too few lines to tell: {seen})"
+    if impossible < 0.2 * expected:
+        return True, f"millis() skips, as an Uno's ({seen}; {expected:.0f} expected otherwise)"
+    return False, f"millis() counts every millisecond ({seen}, as such a board shows)"
+
+
+def read_arduino_text(path: str | Path, switching_threshold: int = 512,
+                      report: ImportReport | None = None) -> ArduinoCapture:
     data = Path(path).read_bytes()
-    decoder = LegacyLineDecoder(switching_threshold=switching_threshold)
+    skips, seen = board_kind(data)
+    if report is not None:
+        report.notes["arduino_board"] = seen
+    decoder = LegacyLineDecoder(switching_threshold=switching_threshold, millis_skips=skips)
     samples = decoder.feed(data)
     if len(samples) < 10:
         raise ValueError(f"{path}: fewer than 10 good lines of the legacy sketch's format "
@@ -220,12 +244,16 @@ def import_legacy(
     switching_threshold: int = 512,
     model: RigModel | None = None,
     arduino_clock_ppm: float | None = None,
+    offset_s: float | None = None,
 ) -> tuple[SessionData, ImportReport, Alignment | None]:
     """A session from legacy captures (either alone, or both, aligned). `model`: the rig's,
     for the pendulums' reaction that settles a periodic switching's ambiguity.
     `arduino_clock_ppm`: how fast the board's clock runs [ppm], for an Arduino capture
     alone (with the laser capture the alignment measures it; the import reports it as
-    `arduino_clock_ppm`, for the board's other captures)."""
+    `arduino_clock_ppm`, for the board's other captures). `offset_s`: how much later the
+    Arduino capture started than the laser's [s], when the user knows it (to within
+    `GIVEN_OFFSET_SPAN_S`); else the offset is searched within `max_offset_s` of the captures
+    starting together."""
     if arduino is None and laser is None:
         raise ValueError("give the Arduino text, the laser bytes, or both")
     if waveform is not None and arduino is None:
@@ -235,7 +263,8 @@ def import_legacy(
         raise ValueError("the Arduino's clock rate applies to an Arduino capture alone; with "
                          "the laser capture the alignment measures it")
     report = ImportReport()
-    arduino_capture = read_arduino_text(arduino, switching_threshold) if arduino else None
+    arduino_capture = (read_arduino_text(arduino, switching_threshold, report) if arduino
+                       else None)
     laser_capture = read_laser_bytes(laser, laser_settings) if laser else None
     alignment = None
     angle_time = laser_time = None
@@ -273,8 +302,14 @@ def import_legacy(
             total = model.core_vector[core.SUM_M]
             support = (model.values["spring.stiffness"] / total,
                        model.values["viscous_y.c"] / total)
-        alignment = align(edge_t, edge_l, grid, laser_settings.rate_hz, max_offset_s,
-                          coupling=coupling, support=support)
+        # Laser time 0 is its first value, Arduino time runs from the board's reset: the
+        # offset is near the difference between the captures' starts (or the user's).
+        start_after_laser = 0.0 if offset_s is None else offset_s
+        centre = start_after_laser - float(angle_time[0])
+        span = max_offset_s if offset_s is None else GIVEN_OFFSET_SPAN_S
+        alignment = align(edge_t, edge_l, grid, laser_settings.rate_hz, span, centre,
+                          coupling=coupling, support=support,
+                          arduino_end=float(angle_time[-1]))
         report.notes["alignment"] = alignment.as_dict()
         report.notes["arduino_clock_ppm"] = alignment.arduino_clock_ppm
         report.notes["arduino_clock_stderr_ppm"] = alignment.rate_stderr_ppm
