@@ -17,9 +17,11 @@ console = Console(stderr=True)
 
 EXIT_BAD_INPUT = 2
 
+# A flag takes no value: an empty metavar keeps the help from showing one (`<bool>`).
+FLAG = ""
 # `--force` as every command that writes spells it.
 Force = Annotated[
-    bool, typer.Option("--force", help="replace the output of an earlier run")
+    bool, typer.Option("--force", metavar=FLAG, help="replace the output of an earlier run")
 ]
 
 

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from rig.commands._common import Force, refuse_existing_outputs
+from rig.commands._common import FLAG, Force, refuse_existing_outputs
 
 ANALYSIS_OUTPUTS = ("?_*.png", "summary.json")  # the panels (a_time_history.png...), summary
 
@@ -35,7 +35,8 @@ def analyze(
     settings: Annotated[
         Path | None, typer.Option(help="TOML file of analysis settings (AnalysisSettings)")
     ] = None,
-    lyapunov: Annotated[bool, typer.Option(help="estimate the largest Lyapunov exponent")] = True,
+    lyapunov: Annotated[bool, typer.Option(
+        metavar=FLAG, help="estimate the largest Lyapunov exponent")] = True,
     force: Force = False,
 ) -> None:
     """Classify the regime, draw the panels (time history, displacement, phase plane,

@@ -4,13 +4,15 @@ measured sessions, add the effects the data support, and report what is left."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, cast, get_args
+from typing import Annotated, Literal, cast, get_args
 
 import typer
 
 from rig.commands._common import Force, console, refuse_existing_outputs, say
 
 REPORT_OUTPUTS = ("report.md", "report.json", "fit.png", "residual_*.png", "candidates.png")
+# As rig.identify's EXPERIMENTS (a test checks), spelt here so the help needs no import.
+Experiment = Literal["free-decay", "free-vibration", "driven"]
 EXPERIMENT_HELP = "free-decay (support clamped), free-vibration (pendulums removed) or driven"
 
 
@@ -40,7 +42,7 @@ def session_names(paths: list[Path]) -> list[str]:
 
 def identify(
     sessions: Annotated[list[Path], typer.Argument(help="recorded sessions (.mcap)")],
-    experiment: Annotated[str, typer.Option(help=EXPERIMENT_HELP)],
+    experiment: Annotated[Experiment, typer.Option(help=EXPERIMENT_HELP)],
     report: Annotated[Path, typer.Option(help="directory for report.md, report.json, plots")],
     rig: Annotated[Path | None, typer.Option(
         help="rig config (TOML); leave out for the free decay of a plain pendulum")] = None,
@@ -74,8 +76,6 @@ def identify(
     from rig.recording import read_session
     from rig.recording.reader import ClockChoice
 
-    if experiment not in ("free-decay", "free-vibration", "driven"):
-        raise ValueError(f"--experiment must be one of {EXPERIMENT_HELP}")
     if clock not in get_args(ClockChoice):
         raise ValueError(f"--clock must be one of {get_args(ClockChoice)}, got {clock!r}")
     refuse_existing_outputs(report, REPORT_OUTPUTS, force)

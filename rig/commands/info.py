@@ -10,6 +10,8 @@ from typing import Annotated, Any
 
 import typer
 
+from rig.commands._common import FLAG
+
 
 def register(app: typer.Typer) -> None:
     app.command("info")(info)
@@ -17,7 +19,8 @@ def register(app: typer.Typer) -> None:
 
 def info(
     session: Annotated[Path, typer.Argument(help="a finished recording (.mcap)")],
-    as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
+    as_json: Annotated[bool, typer.Option(
+        "--json", metavar=FLAG, help="print the summary as JSON")] = False,
 ) -> None:
     """Summarize a recording (a `.mcap.part` left by a crash needs `rig recover` first)."""
     from rig.recording import session_info

@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from rig.commands._common import Force, refuse_existing_outputs, say
+from rig.commands._common import FLAG, Force, refuse_existing_outputs, say
 from rig.commands.analyze import ANALYSIS_OUTPUTS, default_analysis_folder
 
 
@@ -24,11 +24,13 @@ def replay(
         typer.Option(help="session seconds per real second; 0: as fast as possible", min=0),
     ] = 1.0,
     to_analysis: Annotated[
-        bool, typer.Option("--to-analysis", help="after the replay, run `rig analyze` on it")
+        bool, typer.Option("--to-analysis", metavar=FLAG,
+                           help="after the replay, run `rig analyze` on it")
     ] = False,
     live: Annotated[
         bool | None,
-        typer.Option("--live/--no-live", help="live view (default: on a terminal only)"),
+        typer.Option("--live/--no-live", metavar=FLAG,
+                     help="live view (default: on a terminal only)"),
     ] = None,
     force: Force = False,
 ) -> None:

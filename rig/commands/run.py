@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from rig.commands._common import describe_error, fail, say
+from rig.commands._common import FLAG, describe_error, fail, say
 
 if TYPE_CHECKING:
     from rig.session.runner import SessionResult
@@ -37,14 +37,16 @@ def run(
     ] = None,
     speed: Annotated[
         float | None,
-        typer.Option(help="twins only: plant time per real time (default: the config's)", min=0),
+        typer.Option(help="twins only: plant time per real time (default: the config's)",
+                     min=0.001, max=200),
     ] = None,
     state_dir: Annotated[
         Path | None, typer.Option(help="thermal budget state folder (default: the config's)")
     ] = None,
     live: Annotated[
         bool | None,
-        typer.Option("--live/--no-live", help="live view (default: on a terminal only)"),
+        typer.Option("--live/--no-live", metavar=FLAG,
+                     help="live view (default: on a terminal only)"),
     ] = None,
 ) -> None:
     """Run one session and print where it was recorded. Type a note + Enter during the

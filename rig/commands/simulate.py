@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import typer
 
@@ -39,7 +39,7 @@ def simulate_command(
         "NAME[:param=value,...] (repeatable), e.g. magnetic_saturation:saturation=0.0045; "
         "names: `rig/identify/README.md`. For making data with an effect the fit is not "
         "told about")] = None,
-    measured: Annotated[str | None, typer.Option(
+    measured: Annotated[Literal["legacy", "rigenc"] | None, typer.Option(
         help="write session.mcap as the instruments would have recorded it, not exact: "
         "`legacy` (thesis sketch: 370 lines/s, 10-bit, 0.1 ms timing scatter) or `rigenc` "
         "(rigenc-v1 firmware: 1 kHz, 10-bit, µs stamps); laser noise 1.5 µm at 2.5 kHz")]
@@ -79,11 +79,6 @@ def simulate_command(
             voltage = float(recorded.metadata["supply_voltage_v"])
     if voltage is not None:
         model = model.with_voltage(voltage)
-    if measured is not None:
-        from rig.identify.measurement import INSTRUMENT_PRESETS
-
-        if measured not in INSTRUMENT_PRESETS:
-            raise ValueError(f"--measured must be one of {', '.join(INSTRUMENT_PRESETS)}")
     for spec in effect or []:
         from rig.identify.effects import parse_effect_spec
 
@@ -108,6 +103,7 @@ def simulate_command(
         data = from_simulation(result)
     else:
         from rig.identify import record
+        from rig.identify.measurement import INSTRUMENT_PRESETS
 
         data = record(model, switching, duration, INSTRUMENT_PRESETS[measured],
                       initial=initial, flick=flick, seed=seed)

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from rig.commands._common import Force, console, refuse_existing_outputs
+from rig.commands._common import FLAG, Force, console, refuse_existing_outputs
 
 SWEEP_OUTPUTS = ("regime-map.csv", "distribution-*.png", "agreement-table-*.png")
 DEFAULT_RIGS = [Path(f"configs/rig-{angle}deg.toml") for angle in (25, 45, 90)]
@@ -50,7 +50,8 @@ def sweep(
         typer.Option(help="Dask scheduler address tcp://host:port (needs the 'distributed' extra)"),
     ] = None,
     out: Annotated[Path, typer.Option(help="output directory")] = Path("sweep-out"),
-    compare: Annotated[bool, typer.Option(help="score the map against the thesis tables")] = False,
+    compare: Annotated[bool, typer.Option(
+        metavar=FLAG, help="score the map against the thesis tables")] = False,
     from_csv: Annotated[
         Path | None, typer.Option(help="draw/score an existing regime-map CSV, simulate nothing")
     ] = None,

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 from rich.markup import escape
 
-from rig.commands._common import Force, console, refuse_existing_file, say
+from rig.commands._common import FLAG, Force, console, refuse_existing_file, say
 
 if TYPE_CHECKING:
     from rig.waveforms import SwitchingWaveform
@@ -48,7 +48,7 @@ def upload(
     ] = None,
     preview: Annotated[Path | None, typer.Option(help="also draw the waveform to this PNG")] = None,
     check_only: Annotated[
-        bool, typer.Option(help="run the checks and the preview, send nothing")
+        bool, typer.Option(metavar=FLAG, help="run the checks and the preview, send nothing")
     ] = False,
     force: Force = False,
 ) -> None:

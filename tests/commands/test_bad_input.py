@@ -214,3 +214,23 @@ def test_units_in_brackets_survive_in_messages(tmp_path: Path) -> None:
     code, _, stderr, _ = invoke(["simulate", "--config", str(bad), "--out", str(tmp_path / "s")])
     assert code == 2
     assert "Mp [kg], measured" in stderr, stderr
+
+
+def test_the_help_shows_choices_and_flags_take_no_value() -> None:
+    """Options with fixed choices list them (and refuse others before anything runs); the
+    choices are the library's own."""
+    from typing import get_args
+
+    from rig.commands.identify import Experiment
+    from rig.identify.effects.base import EXPERIMENTS
+    from rig.identify.measurement import INSTRUMENT_PRESETS
+
+    assert get_args(Experiment) == EXPERIMENTS
+    code, stdout, _, _ = invoke(["identify", "--help"])
+    assert code == 0 and "free-decay|free-vibration|driven" in stdout
+    code, stdout, _, _ = invoke(["simulate", "--help"])
+    assert "|".join(INSTRUMENT_PRESETS) in stdout
+    force = next(line for line in stdout.splitlines() if "--force" in line)
+    assert "<bool>" not in force
+    code, _, stderr, _ = invoke(["simulate", "--config", RIG, "--measured", "rigenc-v2"])
+    assert code == 2 and "rigenc-v2" in stderr
