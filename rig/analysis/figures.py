@@ -73,11 +73,10 @@ def _out_of_range_shading(axis: plt.Axes, series: Series) -> int:
 
 
 def _title_and_legend(axis: plt.Axes, title: str) -> None:
-    """The title on the left and the legend above the plot on the right, off the data."""
-    axis.set_title(title, loc="left", fontsize=10)
+    """The legend top left, where the session's start before the first sample leaves room."""
+    axis.set_title(title)
     if axis.get_legend_handles_labels()[0]:
-        axis.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=4, fontsize=7,
-                    frameon=False, borderaxespad=0.2)
+        axis.legend(loc="upper left", fontsize=7, framealpha=0.9)
 
 
 def write_panels(analysis: Analysis, directory: Path, title: str = "") -> list[Path]:
