@@ -82,15 +82,13 @@ def fail(message: str, code: int = EXIT_BAD_INPUT, label: str = "error") -> NoRe
 
 
 def refuse_existing_file(path: Path, force: bool) -> None:
-    """Refuse to replace an existing file unless `force` (then the old one is removed, so a
-    writer that never overwrites can write it)."""
+    """Refuse to replace an existing file unless `force`; checked before the work, so a
+    long run does not end in a refusal. The writer then replaces the old file only once the
+    new one is complete."""
     if path.is_dir():
         raise IsADirectoryError(f"{path} is a directory; name the file to write")
-    if not path.exists():
-        return
-    if not force:
+    if path.exists() and not force:
         raise FileExistsError(f"{path} already exists; choose another name or add --force")
-    path.unlink()
 
 
 def refuse_existing_outputs(directory: Path, patterns: Iterable[str], force: bool) -> None:

@@ -91,7 +91,7 @@ def legacy(
     sources = {k: str(v) for k, v in (("arduino", arduino), ("laser", laser),
                                       ("waveform", waveform)) if v is not None}
     write_session(out, data, {"rig": config.name, **{f"file_{k}": v for k, v in
-                                                    sources.items()}})
+                                                    sources.items()}}, replace=force)
     if alignment is not None:
         say(
             f"offset between the captures: {1e3 * alignment.offset_s:.3f} ± "
@@ -126,5 +126,5 @@ def csv(
     refuse_existing_file(out, force)
     data = import_csv(file, time_col, angle_col, angle_unit, displacement_col,
                       displacement_unit, time_unit)
-    write_session(out, data)
+    write_session(out, data, replace=force)
     say(f"wrote {out}")

@@ -34,7 +34,7 @@ def recover(
         raise FileNotFoundError(f"{part}: no such recording")
     refuse_existing_file(out or default_output_path(part), force)
     try:
-        report = recover_session(part, out)
+        report = recover_session(part, out, replace=force)
     except RecoveryError as error:
         fail(str(error), EXIT_NOTHING_RECOVERED, "nothing recovered")
     for line in report.lines():

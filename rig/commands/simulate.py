@@ -98,7 +98,6 @@ def simulate_command(
                           initial=initial)
     out.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(out / "simulation.npz", **result.as_arrays())
-    (out / "session.mcap").unlink(missing_ok=True)  # --force: the writer never overwrites
     if measured is None:
         data = from_simulation(result)
     else:
@@ -125,6 +124,7 @@ def simulate_command(
             **({} if session is None else {"predicts": str(session),
                                            "prediction_start_s": repr(start_s)}),
         },
+        replace=True,  # an earlier run's, refused above without --force
     )
     plot_time_histories(
         result,

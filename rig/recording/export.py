@@ -74,8 +74,10 @@ def _export_npz(raw: RawRecording, out: Path) -> Path:
         )
     )
     arrays["metadata_json"] = np.array(json.dumps(_metadata_document(raw)))
-    with open(out, "wb") as file:  # a path would get ".npz" added: write the name given
+    partial = out.with_name(out.name + ".partial")  # an earlier archive stays if this fails
+    with open(partial, "wb") as file:  # a path would get ".npz" added: write the name given
         np.savez_compressed(file, **arrays)
+    partial.replace(out)
     return out
 
 

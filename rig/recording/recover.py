@@ -128,13 +128,16 @@ def default_output_path(source: Path) -> Path:
     return candidate
 
 
-def recover_session(part_path: str | Path, out_path: str | Path | None = None) -> RecoveryReport:
+def recover_session(
+    part_path: str | Path, out_path: str | Path | None = None, replace: bool = False
+) -> RecoveryReport:
     """Rewrite every complete record of `part_path` into a valid indexed file at `out_path`
     (default: the name without `.part`). Raises RecoveryError if nothing is recoverable,
-    FileExistsError rather than overwrite."""
+    FileExistsError rather than overwrite unless `replace` (then the old file goes only once
+    the new one is complete)."""
     source = Path(part_path)
     output = default_output_path(source) if out_path is None else Path(out_path)
-    if output.exists():
+    if output.exists() and not replace:
         raise FileExistsError(f"{output} exists; choose another output with -o")
     if output.resolve() == source.resolve():
         raise ValueError("the output must differ from the source")

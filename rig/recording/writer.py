@@ -103,10 +103,13 @@ class SessionWriter:
         counts_per_rev: int = 1024,
         start_time_ns: int | None = None,
         fsync: bool = True,
+        replace: bool = False,
     ) -> None:
+        """`replace`: an existing file at `path` is replaced, once this one is complete (the
+        final rename is atomic, so a failed write leaves the old file as it was)."""
         self.path = Path(path)
         self.part_path = part_path_for(self.path)
-        if self.path.exists():
+        if self.path.exists() and not replace:
             raise FileExistsError(f"{self.path} already exists; choose another name")
         if self.part_path.exists():
             raise FileExistsError(
@@ -457,6 +460,7 @@ def write_session(
     metadata: Mapping[str, str] | None = None,
     *,
     slice_s: float = 1.0,
+    replace: bool = False,
 ) -> Path:
     """Write a SessionData (a simulated one with `truth`, or any other) as a rig recording, so
     simulated and recorded sessions are read the same way. `metadata` adds to `data.metadata`.
@@ -478,6 +482,7 @@ def write_session(
         counts_per_rev=counts_per_rev,
         start_time_ns=start,
         fsync=False,
+        replace=replace,
     )
     try:
         for index in range(slice_count):

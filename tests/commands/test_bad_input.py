@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = ROOT / "configs"
 RIG = str(CONFIGS / "rig-45deg.toml")
 POINTS = "L 1000,L 1000,L    0,L    0,\n"
-CSV = "t,theta\n0,0\n0.001,0.01\n0.002,0.02\n"
+CSV = "t,theta\n" + "".join(f"{0.01 * k:.2f},{0.1 * k:.1f}\n" for k in range(20))
 PLAN = "frequencies_hz = [3.0, 4.0]\nvoltages_v = [14.0]\nflicks_rad_s = [5.0]\n"
 
 
@@ -234,3 +234,18 @@ def test_the_help_shows_choices_and_flags_take_no_value() -> None:
     assert "<bool>" not in force
     code, _, stderr, _ = invoke(["simulate", "--config", RIG, "--measured", "rigenc-v2"])
     assert code == 2 and "rigenc-v2" in stderr
+
+
+def test_force_replaces_only_once_the_new_output_is_made(tmp_path: Path) -> None:
+    """`--force` with an input that fails leaves the earlier output as it was."""
+    good, bad, out = tmp_path / "good.csv", tmp_path / "bad.csv", tmp_path / "s.mcap"
+    good.write_text(CSV)
+    bad.write_text(CSV.rstrip()[:-3])
+    arguments = ["-o", str(out), "--time-col", "t", "--angle-col", "theta"]
+    assert invoke(["import", "csv", str(good), *arguments])[0] == 0
+    earlier = out.read_bytes()
+    assert invoke(["import", "csv", str(bad), *arguments, "--force"])[0] == 2
+    assert out.read_bytes() == earlier
+    code, _, stderr, _ = invoke(["import", "csv", str(good), *arguments, "--force"])
+    assert code == 0, stderr
+    assert out.read_bytes() != earlier  # a new session (its own start time)
