@@ -13,6 +13,7 @@ from sim_devices.config import (
     UsbLatency,
     load_twins_config,
 )
+from sim_devices.twin_process import TwinProcess, TwinProcessError
 from sim_devices.twin_rig import TwinError, TwinRig, TwinTruth
 
 __all__ = [
@@ -23,6 +24,8 @@ __all__ = [
     "SensorError",
     "Silent",
     "TwinError",
+    "TwinProcess",
+    "TwinProcessError",
     "TwinRig",
     "TwinTruth",
     "TwinsConfig",

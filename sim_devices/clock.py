@@ -24,6 +24,14 @@ class PlantClock:
         if not self.speed > 0:
             raise ValueError(f"speed must be > 0 (got {self.speed})")
 
+    @classmethod
+    def started_at(cls, speed: float, monotonic_ns: int, epoch_ns: int) -> PlantClock:
+        """A replica of a clock started elsewhere (another process: both epochs are the
+        host's, shared by every process)."""
+        clock = cls(speed)
+        clock._start_monotonic_ns, clock._start_epoch_ns = monotonic_ns, epoch_ns
+        return clock
+
     def start(self) -> None:
         self._start_monotonic_ns = time.monotonic_ns()
         self._start_epoch_ns = time.time_ns()

@@ -169,6 +169,8 @@ class GeneratorState:
     display: str = ""
     trigger_asserted: bool = False
     executes: list[float] = field(default_factory=list)  # plant times of Execute
+    # (plant time the command was taken, output on): each change of the output, as it came
+    output_changes: list[tuple[float, bool]] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
 
 
@@ -204,6 +206,16 @@ class Wavetek75Twin:
         return self._listener is not None
 
     @property
+    def connections(self) -> int:
+        """Clients connected now (a guardian holds one for the whole session)."""
+        return len(self._clients)
+
+    def output_changes(self) -> list[tuple[float, bool]]:
+        """Each change of the output: (plant time the command was taken, on)."""
+        with self._lock:
+            return list(self.state.output_changes)
+
+    @property
     def resource(self) -> str:
         return f"TCPIP::127.0.0.1::{self.port}::SOCKET"
 
@@ -222,6 +234,7 @@ class Wavetek75Twin:
         state.memory[:points] = waveform.levels * 1000.0
         state.address = state.high_water = points
         state.staged = state.active = Settings(waveform.point_rate, output_on=True)
+        state.output_changes.append((0.0, True))
         state.active_levels = waveform.levels.copy()
         running = SwitchingWaveform(waveform.levels, self._true_rate(waveform.point_rate))
         state.executes.append(self.plant.set_drive(running, 0.0))
@@ -331,8 +344,10 @@ class Wavetek75Twin:
                 case "execute":
                     self._execute_staged(now)
                 case "reset":
+                    was_on = state.active.output_on
                     self._power_on_state()
                     self.plant.set_drive(None, now)
+                    self._note_output(was_on, now)
                 case "trigger_on" | "trigger_off":
                     state.trigger_asserted = role.name == "trigger_on"
                 case "identify_query":
@@ -365,8 +380,13 @@ class Wavetek75Twin:
         state.high_water = max(state.high_water, state.address)
         state.pending = True
 
+    def _note_output(self, was_on: bool, now: float) -> None:
+        if self.state.active.output_on != was_on:
+            self.state.output_changes.append((now, self.state.active.output_on))
+
     def _execute_staged(self, now: float) -> None:
         state = self.state
+        was_on = state.active.output_on
         state.active = state.staged
         state.pending = False
         start = state.active.start_address
@@ -376,6 +396,7 @@ class Wavetek75Twin:
         signal = SwitchingWaveform(levels, self._true_rate(state.active.point_rate_hz))
         effective = self.plant.set_drive(signal if state.active.output_on else None, now)
         state.executes.append(effective)
+        self._note_output(was_on, now)
 
     def snapshot(self) -> GeneratorState:
         """A copy of the state, safe to read while the twin runs."""
@@ -385,6 +406,7 @@ class Wavetek75Twin:
                 state,
                 memory=state.memory.copy(),
                 executes=list(state.executes),
+                output_changes=list(state.output_changes),
                 errors=list(state.errors),
                 active_levels=None if state.active_levels is None else state.active_levels.copy(),
             )

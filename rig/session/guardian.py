@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import os
 import select
 import signal
@@ -161,6 +162,9 @@ def guardian_main(argv: list[str]) -> int:
         off_retry_s=float(raw_settings["off_retry_s"]),
         log_file=Path(raw_settings["log_file"]),
     )
+    # The runner has said which commands are unconfirmed, for the session: a guardian that
+    # reconnects (a new driver each time) must not repeat it on every attempt.
+    logging.getLogger("drivers.wavetek75").setLevel(logging.ERROR)
     # Ctrl-C and a closed terminal belong to the runner; the runner's death is seen on the pipe.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGHUP, signal.SIG_IGN)

@@ -58,6 +58,7 @@ SWITCH_INTERVAL_S = 0.0005  # interpreter lock hand-over while recording [s]
 OFF_RETRY_PERIOD_S = 0.5  # while the relay keeps switching after output-off [host s]
 TRUTH_RATE_HZ = 1000.0  # the twins' true states are recorded at this rate
 TRUTH_STATES = ("y", "ydot", "theta", "thetadot", "current")
+TWINS_LOG = "twins.log"  # in the state folder, beside the guardian's log
 
 
 class SessionFault(RuntimeError):
@@ -140,7 +141,8 @@ class SessionRunner:
         """`config` must have its paths resolved (`load_session_config` does it).
         `config_text` is kept with the recording (default: the config as JSON); `marks` is
         where typed marks come from (default stdin); `stop` lets a caller end the session;
-        `on_twins(twin_rig)` is called once in-process twins run (tests inject faults)."""
+        `on_twins(twins)` is called once the twins run, with their
+        `sim_devices.TwinProcess` (tests inject faults)."""
         self.config = config
         self.config_text = config_text or config.model_dump_json(indent=1)
         self.console = console or Console(stderr=True)
@@ -198,9 +200,12 @@ class SessionRunner:
             stack.enter_context(_responsive_threads())
             config = self.config
             if config.uses_twins:
-                from sim_devices.twin_rig import TwinRig
+                from sim_devices.twin_process import TwinProcess
 
-                twins = stack.enter_context(TwinRig(config.twins_config))
+                # In a process of their own, which outlives this one: after a SIGKILL here the
+                # guardian still finds the generator to switch off.
+                log_file = config.thermal.state_dir.expanduser() / TWINS_LOG
+                twins = stack.enter_context(TwinProcess(config.twins_config, log_file=log_file))
                 self._twins = twins
                 config = with_twin_addresses(
                     config,
@@ -694,9 +699,7 @@ class SessionRunner:
         if not keep.any():
             return
         times = truth.t[keep]
-        session_ns = clock.from_monotonic(
-            np.array([twins.clock.monotonic_ns_of(float(t)) for t in times])
-        )
+        session_ns = clock.from_monotonic(twins.clock.monotonic_ns_of(times))
         after_start = session_ns >= clock.start_ns
         states = truth.states[keep][after_start]
         recorder.put_truth(

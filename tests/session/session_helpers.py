@@ -103,12 +103,23 @@ def write_session(
 class TwinRun:
     result: SessionResult
     runner: SessionRunner
-    twins: Any  # the TwinRig, stopped; its truth and state are still readable
+    twins: Any  # the TwinProcess, stopped; its truth and generator state are still readable
 
 
 def flick(twins: Any) -> None:
     """A hand flick that sends the pendulums over the top."""
     twins.plant.kick(FLICK_RAD_S)
+
+
+def keep_twins(holder: dict[str, Any]) -> Any:
+    """An `on_twins` for SessionRunner: the twins go in `holder["twins"]`, their truth and
+    generator state kept for after the session."""
+
+    def on_twins(twins: Any) -> None:
+        twins.keep_at_close("truth", "awg.snapshot")
+        holder["twins"] = twins
+
+    return on_twins
 
 
 def run_on_twins(config: SessionConfig, marks: str = "", after_output_on: Any = None) -> TwinRun:
@@ -123,7 +134,7 @@ def run_on_twins(config: SessionConfig, marks: str = "", after_output_on: Any = 
         after_output_on(twins)
 
     def on_twins(twins: Any) -> None:
-        holder["twins"] = twins
+        keep_twins(holder)(twins)
         if after_output_on is not None:
             threading.Thread(target=when_on, args=(twins,), daemon=True).start()
 

@@ -18,6 +18,7 @@ from tests.session.session_helpers import (
     assert_encoder_matches_truth,
     assert_laser_matches_truth,
     event_kinds,
+    keep_twins,
     run_on_twins,
     write_session,
 )
@@ -145,7 +146,7 @@ def test_an_exception_in_the_runner_still_switches_off_and_keeps_the_data(
 
     monkeypatch.setattr(SessionRunner, "_check_relay_follows", failing)
     holder: dict[str, Any] = {}
-    runner = SessionRunner(config, live=False, on_twins=lambda twins: holder.update(twins=twins))
+    runner = SessionRunner(config, live=False, on_twins=keep_twins(holder))
     with pytest.raises(RuntimeError, match="a bug in the runner"):
         runner.run()
     twins = holder["twins"]

@@ -1,8 +1,11 @@
-"""`rig run` as a subprocess, stopped mid-session by SIGINT, SIGTERM and SIGKILL. The twins
-run in this process, so their generator's output state is checked after the runner is gone.
-Every way out leaves the output off; SIGINT and SIGTERM finish the file; after SIGKILL the
-guardian switches the output off within 2 s and `recover_session` makes a valid file of the
-rest, losing at most the last second. No sample before the stop is lost or duplicated."""
+"""`rig run` as a subprocess, stopped mid-session by SIGINT, SIGTERM and SIGKILL. Here the
+twins run in this process, so their generator's output state and truth are checked after the
+runner is gone. Every way out leaves the output off; SIGINT and SIGTERM finish the file; after
+SIGKILL the guardian switches the output off within 2 s and `recover_session` makes a valid
+file of the rest, losing at most the last second. No sample before the stop is lost or
+duplicated. Last, SIGKILL of `rig run` on a twin session config ("twin" addresses): its
+twins' process outlives it, the guardian switches their generator off within 2 s, and then
+every process the session started ends by itself."""
 
 from __future__ import annotations
 
@@ -19,13 +22,16 @@ import pytest
 
 from rig.recording import read_session, recover_session
 from rig.recording.writer import part_path_for
+from rig.session.runner import TWINS_LOG
 from sim_devices.config import load_twins_config
+from sim_devices.twin_process import output_changes
 from sim_devices.twin_rig import TwinRig
 from tests.session.session_helpers import (
     assert_encoder_matches_truth,
     assert_laser_matches_truth,
     session_toml,
     twins_toml,
+    write_session,
 )
 
 SPEED = 2.0
@@ -137,3 +143,65 @@ def test_sigkill_guardian_switches_off_and_the_rest_is_recovered(
     # At most the last second (of host time) before the kill is lost.
     assert (killed_plant_s - last_plant_s) / SPEED <= 1.0
     assert os.path.getsize(report.output) > 0
+
+
+def processes_tagged(tag: str) -> list[int]:
+    """Processes whose environment carries `tag` (all a runner started inherit it)."""
+    found = []
+    for environ in Path("/proc").glob("[0-9]*/environ"):
+        try:
+            if tag.encode() in environ.read_bytes().split(b"\0"):
+                found.append(int(environ.parent.name))
+        except OSError:
+            pass  # ended meanwhile
+    return found
+
+
+def test_sigkill_on_twins_session_config_the_guardian_switches_their_generator_off(
+    tmp_path: Path,
+) -> None:
+    config, _ = write_session(tmp_path, speed=SPEED, duration_s=120.0)
+    twins_log = tmp_path / "state" / TWINS_LOG
+    tag = f"RIG_TEST_SESSION={os.getpid()}-{time.monotonic_ns()}"
+    name, value = tag.split("=")
+    with (tmp_path / "out.txt").open("w") as out, (tmp_path / "err.txt").open("w") as err:
+        runner = subprocess.Popen(
+            [*RUN, "--config", str(config)],
+            stdin=subprocess.DEVNULL,
+            stdout=out,
+            stderr=err,
+            cwd=tmp_path,
+            env={**os.environ, name: value},
+        )
+    try:
+        deadline = time.monotonic() + 90
+        while not any(on for on, _ in output_changes(twins_log)):
+            assert runner.poll() is None, (tmp_path / "err.txt").read_text()
+            assert time.monotonic() < deadline, "the runner never switched the output on"
+            time.sleep(0.05)
+        time.sleep(1.0)
+        killed_ns = time.monotonic_ns()
+        runner.kill()
+        runner.wait(10)
+        while not (off := [ns for on, ns in output_changes(twins_log) if not on]):
+            assert time.monotonic_ns() - killed_ns < 5e9, "the generator twin never went off"
+            time.sleep(0.01)
+        delay_s = (off[0] - killed_ns) * 1e-9
+        assert 0 < delay_s < 2.0, f"output off {delay_s:.3f} s after SIGKILL"
+        # Then everything the session started ends by itself: the guardian, then the twins.
+        deadline = time.monotonic() + 20
+        while left := processes_tagged(tag):
+            assert time.monotonic() < deadline, f"processes left behind: {left}"
+            time.sleep(0.1)
+    finally:
+        for pid in processes_tagged(tag):  # a failed test must not leave them running either
+            os.kill(pid, signal.SIGKILL)
+    guardian_log = (tmp_path / "state" / "guardian.log").read_text()
+    assert "output off (runner gone" in guardian_log
+    assert "COULD NOT SWITCH" not in guardian_log
+    # The runner warned of each unconfirmed command once for the session; the guardian not.
+    err = (tmp_path / "err.txt").read_text()
+    assert err.count("sending unconfirmed output_off 'O0'") == 1, err
+    log = twins_log.read_text()
+    assert "the owner is gone" in log
+    assert log.rstrip().endswith("stopped")
