@@ -8,6 +8,7 @@ fast as the host clock, so that device clocks keep their real rate on it and a r
 
 from __future__ import annotations
 
+import contextlib
 import math
 import queue
 import threading
@@ -26,6 +27,10 @@ from rig.sync import OnlineClockSync, byte_time_s, grouped_arrival_times_ns
 # Largest backlog of batches before the readers are told the writer cannot keep up.
 QUEUE_LIMIT = 10_000
 MERGE_LIMIT = 500  # queue items taken at once by the writer thread
+PUT_WAIT_S = 1.0  # a full queue for this long: the host cannot keep up, the session stops
+# At the end the backlog is written whole however long it takes, unless the writer thread
+# makes no progress at all for this long (a hung disk).
+FINISH_STALL_S = 10.0
 
 BatchT = TypeVar("BatchT", AngleBatch, DisplacementBatch)
 
@@ -135,6 +140,8 @@ class Recorder:
         self.samples = {"encoder": 0, "laser": 0}
         self.dropped = {"encoder": 0, "laser": 0}
         self.failed = False
+        self._handled = 0  # items taken off the queue: the writer's progress
+        self._behind = False  # the queue was found full (said once)
         self._thread = threading.Thread(target=self._run, name="session-writer", daemon=True)
 
     def start(self) -> Recorder:
@@ -145,9 +152,21 @@ class Recorder:
 
     def _put(self, item: object) -> None:
         try:
-            self._queue.put(item, timeout=1.0)
+            self._queue.put(item, timeout=PUT_WAIT_S)
+            return
         except queue.Full:
-            self.on_fault("the recording cannot keep up: its queue is full")
+            if not self._behind:
+                self._behind = True
+                self.on_fault(
+                    f"the recording cannot keep up: {QUEUE_LIMIT} batches waited to be "
+                    f"written for {PUT_WAIT_S:g} s (the host is too busy); stopping with all "
+                    "data so far"
+                )
+        # Kept all the same: the session is stopping, and the writer drains the queue.
+        while self._thread.is_alive():
+            with contextlib.suppress(queue.Full):
+                self._queue.put(item, timeout=0.5)
+                return
 
     def put_encoder(self, batch: AngleBatch) -> None:
         self._put(batch)
@@ -167,11 +186,24 @@ class Recorder:
         self._put(_Event(at, kind, dict(detail or {})))
         return at
 
-    def finish(self, end_detail: dict[str, Any], timeout_s: float = 10.0) -> bool:
+    def finish(self, end_detail: dict[str, Any], stall_s: float = FINISH_STALL_S) -> bool:
         """Write what is queued, then a `session_end` event with `end_detail` and the final
-        figures of every sample written, and stop the thread (the caller closes the writer)."""
+        figures of every sample written, and stop the thread. Waits as long as the thread
+        makes progress; True once it has ended, and only then may the caller close the
+        writer (closing it under the thread would lose the backlog)."""
         self._put(_End(end_detail))
-        self._thread.join(timeout_s)
+        handled, since = self._handled, time.monotonic()
+        while self._thread.is_alive():
+            self._thread.join(0.1)
+            if self._handled != handled:
+                handled, since = self._handled, time.monotonic()
+            elif time.monotonic() - since > stall_s:
+                return False
+        return True
+
+    @property
+    def finished(self) -> bool:
+        """The writer thread has ended: the writer may be closed."""
         return not self._thread.is_alive()
 
     @property
@@ -181,19 +213,27 @@ class Recorder:
     # -- the writer thread ---------------------------------------------------------------------
 
     def _next_items(self) -> list[object]:
-        """The next item and everything queued behind it, consecutive batches of one stream
-        merged: per-write costs then do not grow with the number of reads."""
-        items = [self._queue.get()]
-        while len(items) < MERGE_LIMIT:
+        """The next item and everything queued behind it, each stream's batches between two
+        other items (events, truth) merged into one: per-write costs (clock fit, live
+        figures, the writer's bookkeeping) then do not grow with the number of reads, however
+        the readers' batches interleave. Streams are independent; events keep their place."""
+        taken = [self._queue.get()]
+        while len(taken) < MERGE_LIMIT:
             try:
-                item = self._queue.get_nowait()
+                taken.append(self._queue.get_nowait())
             except queue.Empty:
                 break
-            last = items[-1]
-            if type(item) is type(last) and isinstance(item, AngleBatch | DisplacementBatch):
-                items[-1] = _merge(last, item)  # type: ignore[arg-type]
+        items: list[object] = []
+        merged: dict[type, Any] = {}
+        for item in taken:
+            if isinstance(item, AngleBatch | DisplacementBatch):
+                kind = type(item)
+                merged[kind] = _merge(merged[kind], item) if kind in merged else item
             else:
+                items.extend(merged.values())
+                merged.clear()
                 items.append(item)
+        items.extend(merged.values())
         return items
 
     def _run(self) -> None:
@@ -204,6 +244,7 @@ class Recorder:
                     return
                 if not self.failed:  # after a failure: drain, so producers never block
                     self._write(item)
+                self._handled += 1
 
     def _write(self, item: object) -> None:
         try:

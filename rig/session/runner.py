@@ -42,7 +42,7 @@ from rig.session.marks import MarkReader
 from rig.session.monitor import SessionMonitor
 from rig.session.output import GeneratorLink
 from rig.session.readers import GeneratorWatch, StreamReader
-from rig.session.recorder import LaserMount, Recorder, SessionClock
+from rig.session.recorder import FINISH_STALL_S, LaserMount, Recorder, SessionClock
 from rig.session.stopping import StopControl, StopRequested, signals_request_stop
 from rig.session.thermal import ThermalBudget, longest_on_run_s
 from rig.session.upload import upload_waveform
@@ -314,7 +314,13 @@ class SessionRunner:
             result.output_off_confirmed = self._shutdown(
                 instruments, readers, watch, recorder, clock, result
             )
-            writer.close()
+            if recorder.finished:
+                writer.close()
+            else:  # never closed under the writer thread: what it wrote stays recoverable
+                self._stop.note(
+                    f"the recording could not be finished (its writer made no progress for "
+                    f"{FINISH_STALL_S:.0f} s): `rig recover {writer.part_path}` keeps what it has"
+                )
             self.budget.save()
         result.stop_reason = self._stop.reason or "completed"
         result.faults = list(self._stop.faults)

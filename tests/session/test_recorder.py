@@ -98,3 +98,47 @@ def test_laser_zero_at_rest_stream_order_and_final_figures(tmp_path: Path) -> No
     assert end.detail["encoder_samples"] == 1600 and end.detail["laser_samples"] == 2000
     assert end.detail["encoder_dropped"] == 19  # one per batch after the first
     assert end.detail["reason"] == "completed"
+
+
+def test_finish_writes_a_backlog_longer_than_its_stall_limit_whole(tmp_path: Path) -> None:
+    """A loaded host leaves a backlog at the end: `finish` waits while the writer makes
+    progress, however long that is, so the writer is never closed under it (which lost the
+    backlog with 'the recording is closed')."""
+    clock = SessionClock()
+    writer = SessionWriter(  # no fsync: the disk's own delays are not what this is about
+        tmp_path / "r.mcap",
+        {"name": "backlog"},
+        counts_per_rev=4096,
+        start_time_ns=clock.start_ns,
+        fsync=False,
+    )
+    faults: list[str] = []
+    recorder = Recorder(
+        writer,
+        clock,
+        SessionMonitor(),
+        encoder_baud=1_000_000,
+        laser_baud=115200,
+        encoder_delay_s=0.29e-3,
+        laser_delay_s=0.57e-3,
+        laser_mount=LaserMount(0.0, 1),
+        stall_timeout_s=2.0,
+        on_fault=faults.append,
+    )
+    batches, size = 600, 100
+    for step in range(batches):  # queued before the writer thread starts: a backlog
+        recorder.put_encoder(encoder_batch(step * size, size))
+        recorder.put_laser(laser_batch(step * size, size, np.zeros(size)))
+        recorder.put_event("mark", {"text": str(step)})  # no merging across: many steps
+    stall_s = 0.3
+    started = time.monotonic()
+    recorder.start()
+    assert recorder.finish({"reason": "completed"}, stall_s=stall_s)
+    elapsed = time.monotonic() - started
+    writer.close()
+    assert faults == []
+    assert elapsed > 2 * stall_s, "the backlog was too small to test anything"
+    data = read_session(tmp_path / "r.mcap")
+    assert data.angle is not None and data.displacement is not None
+    assert len(data.angle.counts) == len(data.displacement.digits) == batches * size
+    assert sum(event.kind == "mark" for event in data.events) == batches
