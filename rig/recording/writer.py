@@ -41,6 +41,7 @@ from rig.recording.layout import (
     StreamLayout,
     truth_layout,
 )
+from rig.recording.messages import add_messages
 from rig.session_data import SessionData
 
 PART_SUFFIX = ".part"
@@ -371,13 +372,9 @@ class SessionWriter:
         with self._lock:
             self._check_open()
             state = self._streams[stream]
-            add = self._writer.add_message
-            channel = state.json_channel
-            sequence = state.json_sequence
-            for offset, (log_time, publish_time, payload) in enumerate(
-                zip(sync.tolist(), publish.tolist(), payloads, strict=True)
-            ):
-                add(channel, log_time, payload, publish_time, (sequence + offset) & 0xFFFFFFFF)
+            add_messages(
+                self._writer, state.json_channel, sync, publish, payloads, state.json_sequence
+            )
             state.json_sequence += rows
             state.samples_written += rows
             state.pending.append(columns)

@@ -56,16 +56,19 @@ class _RateWindow:
 
     def __init__(self) -> None:
         self._chunks: deque[tuple[float, int]] = deque()
+        self._counted = 0  # samples of every chunk but the oldest (kept, not re-summed)
 
     def add(self, end_time_s: float, count: int) -> float:
+        if self._chunks:
+            self._counted += count
         self._chunks.append((end_time_s, count))
         while self._chunks and end_time_s - self._chunks[0][0] > RATE_WINDOW_S:
             self._chunks.popleft()
+            self._counted -= self._chunks[0][1] if self._chunks else 0
         if len(self._chunks) < 2:
             return 0.0
         span = end_time_s - self._chunks[0][0]
-        counted = sum(count for _, count in list(self._chunks)[1:])
-        return counted / span if span > 0 else 0.0
+        return self._counted / span if span > 0 else 0.0
 
 
 @dataclass
