@@ -78,13 +78,8 @@ class _Server:
         self.connection = connection
         self.log_file = log_file
         self.linger_s = linger_s
-        options = connection.recv()
-        self.twins = TwinRig(
-            TwinsConfig.model_validate_json(options["config"]),
-            speed=options["speed"],
-            seed=options["seed"],
-            run_dir=None if options["run_dir"] is None else Path(options["run_dir"]),
-        )
+        config_json, options = connection.recv()
+        self.twins = TwinRig(TwinsConfig.model_validate_json(config_json), **options)
         self._logged_changes = 0
 
     def run(self) -> int:
@@ -214,21 +209,14 @@ class TwinProcess:
     def __init__(
         self,
         config: TwinsConfig,
-        speed: float | None = None,
-        seed: int | None = None,
-        run_dir: Path | None = None,
         log_file: Path | None = None,
         linger_s: float = LINGER_S,
+        **options: Any,
     ) -> None:
-        """As `TwinRig`'s arguments; `log_file` receives the process's log (its start, the
-        generator's output changes, its end)."""
+        """`options` are `TwinRig`'s (speed, seed, run_dir); `log_file` receives the
+        process's log (its start, the generator's output changes, its end)."""
         self.config = config
-        self._options = {
-            "config": config.model_dump_json(),
-            "speed": speed,
-            "seed": seed,
-            "run_dir": None if run_dir is None else str(run_dir),
-        }
+        self._options = (config.model_dump_json(), options)
         self.log_file = log_file
         self._linger_s = linger_s
         self._process: subprocess.Popen[bytes] | None = None

@@ -48,6 +48,24 @@ def encoder_batch(first: int, count: int) -> AngleBatch:
     )
 
 
+def make_recorder(
+    writer: SessionWriter, clock: SessionClock, mount: LaserMount, faults: list[str]
+) -> Recorder:
+    """A recorder of the new firmware's frames and the binary laser stream."""
+    return Recorder(
+        writer,
+        clock,
+        SessionMonitor(),
+        encoder_baud=1_000_000,
+        laser_baud=115200,
+        encoder_delay_s=0.29e-3,
+        laser_delay_s=0.57e-3,
+        laser_mount=mount,
+        stall_timeout_s=2.0,
+        on_fault=faults.append,
+    )
+
+
 def test_laser_zero_at_rest_stream_order_and_final_figures(tmp_path: Path) -> None:
     clock = SessionClock()
     writer = SessionWriter(
@@ -58,18 +76,7 @@ def test_laser_zero_at_rest_stream_order_and_final_figures(tmp_path: Path) -> No
         start_time_ns=clock.start_ns,
     )
     faults: list[str] = []
-    recorder = Recorder(
-        writer,
-        clock,
-        SessionMonitor(),
-        encoder_baud=1_000_000,
-        laser_baud=115200,
-        encoder_delay_s=0.29e-3,
-        laser_delay_s=0.57e-3,
-        laser_mount=LaserMount(None, -1),
-        stall_timeout_s=2.0,
-        on_fault=faults.append,
-    ).start()
+    recorder = make_recorder(writer, clock, LaserMount(None, -1), faults).start()
     rng = np.random.default_rng(0)
     rest = 7.25 + rng.normal(0, 0.002, 1000)
     for step in range(10):  # at rest, output off
@@ -113,18 +120,7 @@ def test_finish_writes_a_backlog_longer_than_its_stall_limit_whole(tmp_path: Pat
         fsync=False,
     )
     faults: list[str] = []
-    recorder = Recorder(
-        writer,
-        clock,
-        SessionMonitor(),
-        encoder_baud=1_000_000,
-        laser_baud=115200,
-        encoder_delay_s=0.29e-3,
-        laser_delay_s=0.57e-3,
-        laser_mount=LaserMount(0.0, 1),
-        stall_timeout_s=2.0,
-        on_fault=faults.append,
-    )
+    recorder = make_recorder(writer, clock, LaserMount(0.0, 1), faults)
     batches, size = 600, 100
     for step in range(batches):  # queued before the writer thread starts: a backlog
         recorder.put_encoder(encoder_batch(step * size, size))
