@@ -1,39 +1,48 @@
-"""Lab sessions on the twins, which run in a process of their own while
-`rig.session.SessionRunner` records them as on a lab day (guardian, live monitor, crash-safe
-writer).
+"""Lab sessions on the twins, which run in a process of their own (`sim_devices.TwinProcess`)
+while `rig.session.SessionRunner` records them as on a lab day (guardian, live monitor,
+crash-safe writer).
 
 1. Ten times the nominal data rates: the twins run 10× faster than real time, twice: with the
    new encoder firmware (2 kHz becomes 20 kHz) and with the thesis sketch (370 lines/s become
    3.7 kHz); the laser's 2.5 kHz becomes 25 kHz. Reported: samples lost (what was recorded
    against what the twins sent), the runner's CPU while recording (its own process, the twins
    excluded; `cpu_percent` is the new firmware's), and the most bytes that waited at the twins
-   for the host to read them (a pty holds about 20 kB, which the new firmware fills in 70 ms
-   at 10×; what it cannot take waits, as a real board and the host's USB stack keep it).
+   for the host to read them while recording (a pty holds about 20 kB, which the new firmware
+   fills in 70 ms at 10×; what it cannot take waits, as a real board and the host's USB stack
+   keep it). Encoder samples are placed in the truth by their device time, laser values by
+   their sample numbers and true times (`rig.session.alignment.laser_rows`).
 2. Inter-stream alignment in real time (1×) with the faults the issue names injected: the
    encoder board's resonator 0.4 % fast, the laser's crystal 300 ppm slow, and both behind
    USB-serial chips holding bytes up to their 16 ms latency timer (62-byte packets). Each
    recorded sample's time is compared with the twin's ground truth for it (rig.session.
    alignment); `align_ms` is the largest |encoder error − laser error| with the output on
    (the lead-in warms the online clock fit up), `align_p99_ms` its 99th percentile.
-3. Reading a one-hour recording back into arrays (`benchmarks.recording.hour_session`;
+3. 1 and 2 again while another process keeps one core busy (`loaded_*`): the recorder, not
+   the twins, must cope; the target is still nothing lost and 0.5 ms.
+4. Reading a one-hour recording back into arrays (`benchmarks.recording.hour_session`;
    RIG_BENCH_HOUR_S shortens it and the figure is scaled to an hour).
 
 Run: `python -m benchmarks.session`."""
 
 from __future__ import annotations
 
-import multiprocessing
+import contextlib
 import os
 import resource
+import subprocess
+import sys
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
-from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from sim_devices.config import TwinsConfig
 
 FAST_SPEED = 10.0
 FAST_DURATION_S = 100.0  # session time recorded with the output on [s]
@@ -55,41 +64,24 @@ class Setup:
     usb_latency: bool = False
 
 
-def _twins(connection: Connection, config_json: str, run_dir: str) -> None:
-    """The simulated rig in its own process: ports out, then the ground truth when asked."""
-    from sim_devices.config import TwinsConfig
-    from sim_devices.twin_rig import TwinRig
-
-    twins = TwinRig(TwinsConfig.model_validate_json(config_json), run_dir=Path(run_dir))
-    twins.start()
-    started = time.monotonic(), resource.getrusage(resource.RUSAGE_SELF)
-    connection.send((twins.encoder_port, twins.laser_port, twins.awg_resource))
-    queued: list[tuple[float, int]] = []  # how far the host fell behind, seen from the twins
-    while not connection.poll(0.002):
-        waiting = twins.encoder.port.queued_bytes + twins.laser.port.queued_bytes
-        queued.append((time.monotonic(), waiting))
-    connection.recv()
-    truth = twins.truth()
-    usage = resource.getrusage(resource.RUSAGE_SELF)
-    cpu = usage.ru_utime + usage.ru_stime - started[1].ru_utime - started[1].ru_stime
-    connection.send(
-        {
-            "encoder": truth.encoder,
-            "laser": truth.laser,
-            "boots": truth.encoder_boots,
-            "plant_clock": twins.clock,
-            "bytes_overflowed": twins.encoder.port.bytes_overflowed
-            + twins.laser.port.bytes_overflowed,
-            "queued": np.array(queued),
-            "output_on": twins.awg.snapshot().active.output_on,
-            "cpu_percent": 100 * cpu / (time.monotonic() - started[0]),
-        }
-    )
-    connection.recv()
-    twins.stop()
+@contextlib.contextmanager
+def _busy_core() -> Iterator[None]:
+    """Competing load: one process that keeps one core busy for as long as it runs."""
+    load = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        yield
+    finally:
+        load.kill()
+        load.wait()
 
 
-def _twins_config(setup: Setup) -> str:
+def _cpu_s(pid: int) -> float:
+    """CPU time (user + system) a process has used so far [s]."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _twins_config(setup: Setup) -> TwinsConfig:
     from sim_devices.config import TwinsConfig, load_twins_config
 
     mounted = load_twins_config(REPO / "configs/twins.toml").laser  # the sensor as set up
@@ -119,7 +111,7 @@ def _twins_config(setup: Setup) -> str:
             "faults": faults,
         }
     )
-    return config.model_dump_json()
+    return config
 
 
 def _session(folder: Path, ports: tuple[str, str, str], setup: Setup) -> Any:
@@ -160,83 +152,77 @@ def _lost(recorded: np.ndarray, sent: np.ndarray) -> tuple[int, int]:
     return len(np.setdiff1d(window, recorded)), len(recorded) - len(np.unique(recorded))
 
 
-def _laser_lost(recorded: np.ndarray, truth: dict[str, np.ndarray]) -> int:
-    """Values the twin sensor sent between the first and the last recorded ones that were not
-    recorded (or recorded values too many): both ends are placed in what was sent by their
-    first and last 64 values."""
-    sent = truth["digits"][truth["sent"].astype(bool)].astype(np.int64)
-    windows = np.lib.stride_tricks.sliding_window_view(sent, 64)
-    heads = np.flatnonzero((windows == recorded[:64]).all(axis=1))
-    tails = np.flatnonzero((windows == recorded[-64:]).all(axis=1))
-    if len(heads) != 1 or len(tails) != 1:
-        raise RuntimeError("the recorded laser values cannot be placed in what the twin sent")
-    spanned = int(tails[0]) + 64 - int(heads[0])
-    return abs(spanned - len(recorded))
-
-
 def live_session(folder: Path, setup: Setup) -> dict[str, float]:
     from rig.recording import read_session
-    from rig.session.alignment import twin_alignment
+    from rig.session.alignment import AlignmentError, laser_rows, twin_alignment
     from rig.session.runner import SessionRunner
+    from sim_devices.twin_process import TwinProcess
 
-    context = multiprocessing.get_context("spawn")
-    ours, theirs = context.Pipe()
-    folder.mkdir()
-    twins = context.Process(
-        target=_twins, args=(theirs, _twins_config(setup), str(folder / "twins"))
-    )
-    twins.start()
-    try:
-        ports = ours.recv()
+    folder.mkdir(parents=True)
+    with TwinProcess(_twins_config(setup), run_dir=folder / "twins") as twins:
+        ports = (twins.encoder_port, twins.laser_port, twins.awg_resource)
         runner = SessionRunner(_session(folder, ports, setup), live=False)
         usage: dict[str, Any] = {}
+
+        def ports() -> tuple[int, int]:  # (most bytes waiting, bytes discarded) at the twins
+            devices = ("encoder.port", "laser.port")
+            return (
+                max(twins.get(f"{device}.most_queued_bytes") for device in devices),
+                sum(twins.get(f"{device}.bytes_overflowed") for device in devices),
+            )
+
+        def figures() -> tuple[Any, ...]:
+            own = resource.getrusage(resource.RUSAGE_SELF)
+            return own, time.monotonic(), _cpu_s(twins.pid), *ports()
 
         def measure() -> None:  # the recording phase only: output-on to the planned end
             while not runner.status.output_on:
                 time.sleep(0.005)
-            usage["start"] = (resource.getrusage(resource.RUSAGE_SELF), time.monotonic())
+            for device in ("encoder", "laser"):
+                twins.call(f"{device}.port.reset_most_queued")
+            usage["start"] = figures()
             while runner.status.phase not in ("stopping", "completed") and runner.status.output_on:
                 time.sleep(0.005)
-            usage["end"] = (resource.getrusage(resource.RUSAGE_SELF), time.monotonic())
+            usage["end"] = figures()  # the readers stop after it: the twins' queues then fill
 
         threading.Thread(target=measure, daemon=True).start()
         result = runner.run()
-        ours.send("truth")
-        truth = ours.recv()
-        ours.send("stop")
-        twins.join(30)
-    finally:
-        if twins.is_alive():  # the session failed before the twins were asked to stop
-            twins.terminate()
-            twins.join(10)
-    (start, t0), (end, t1) = usage["start"], usage["end"]
+        truth = twins.truth()
+        output_on = twins.awg.snapshot().active.output_on
+    (start, t0, twins_cpu0, _, overflowed0) = usage["start"]
+    (end, t1, twins_cpu1, most_queued, overflowed1) = usage["end"]
+    overflowed = overflowed1 - overflowed0
     cpu = (end.ru_utime - start.ru_utime) + (end.ru_stime - start.ru_stime)
     wall = t1 - t0
-    at, waiting = truth["queued"].T
-    recording = (at >= t0) & (at <= t1)
-    most_queued = int(waiting[recording].max()) if recording.any() else 0
     data = read_session(result.path)
     assert data.angle is not None and data.displacement is not None
-    boot = truth["encoder"]["t_sample"] >= truth["boots"][-1]
-    encoder_truth = {name: values[boot] for name, values in truth["encoder"].items()}
+    boot = truth.encoder["t_sample"] >= truth.encoder_boots[-1]
+    encoder_truth = {name: values[boot] for name, values in truth.encoder.items()}
     sent_us = np.round(encoder_truth["device_time_s"] * 1e6).astype(np.int64)
     recorded_us = np.round(data.angle.device_time * 1e6).astype(np.int64)
     encoder_lost, duplicates = _lost(recorded_us, sent_us)
-    laser_lost = _laser_lost(data.displacement.digits.astype(np.int64), truth["laser"])
+    session_clock, plant_clock = runner.clock, twins.clock
+    assert session_clock is not None
+
+    def session_ns(plant_s: np.ndarray) -> np.ndarray:
+        return session_clock.from_monotonic(plant_clock.monotonic_ns_of(plant_s))
+
+    def session_s(plant_s: np.ndarray) -> np.ndarray:
+        return (session_ns(plant_s) - data.start_time_ns) * 1e-9
+
+    try:  # values sent between the first and the last recorded one that were not recorded
+        rows = laser_rows(data, truth.laser, session_s)
+        laser_lost = int(rows[-1] - rows[0] + 1 - len(np.unique(rows)))
+        duplicates += len(rows) - len(np.unique(rows))
+    except AlignmentError as error:  # lost or changed values: none of them can be trusted
+        print(f"  laser: {error}")
+        laser_lost = len(data.displacement.digits)
     encoder_hz, laser_hz = (
         len(stream.time) / (stream.time[-1] - stream.time[0]) * setup.speed
         for stream in (data.angle, data.displacement)
     )
-    session_clock, plant_clock = runner.clock, truth["plant_clock"]
-    assert session_clock is not None
-    output_on = next(event.time for event in data.events if event.kind == "output_on")
-    alignment = twin_alignment(
-        data,
-        encoder_truth,
-        truth["laser"],
-        lambda plant_s: session_clock.from_monotonic(plant_clock.monotonic_ns_of(plant_s)),
-        since_s=output_on,
-    )
+    output_on_s = next(event.time for event in data.events if event.kind == "output_on")
+    alignment = twin_alignment(data, encoder_truth, truth.laser, session_ns, since_s=output_on_s)
     flagged = float(np.mean(data.displacement.flags != 0))
     print(
         f"{setup.protocol} session ×{setup.speed:g} for {setup.duration_s:g} s of session time "
@@ -245,21 +231,42 @@ def live_session(folder: Path, setup: Setup) -> dict[str, float]:
         f"encoder {encoder_hz:.0f} samples per host second, laser {laser_hz:.0f}; recorded "
         f"{result.samples}; driver-reported drops {result.dropped}; lost against the twins: "
         f"encoder {encoder_lost}, laser {laser_lost}; duplicates {duplicates}; most bytes "
-        f"waiting at the twins for the host {int(waiting.max())} (while recording "
-        f"{most_queued}); bytes discarded by a full queue {truth['bytes_overflowed']}; "
-        f"laser values flagged {flagged:.2%}; runner CPU {100 * cpu / wall:.1f} % of one core "
-        f"while recording (the twins' process {truth['cpu_percent']:.0f} %); faults "
-        f"{result.faults or 'none'}; output off afterwards: {not truth['output_on']}"
+        f"waiting at the twins for the host while recording {most_queued}; bytes discarded "
+        f"by a full queue {overflowed}; laser values flagged {flagged:.2%}; runner CPU "
+        f"{100 * cpu / wall:.1f} % of one core while recording (the twins' process "
+        f"{100 * (twins_cpu1 - twins_cpu0) / wall:.0f} %); faults {result.faults or 'none'}; "
+        f"output off afterwards: {not output_on}"
     )
     scaled = f" (the host's latency counts ×{setup.speed:g} here)" if setup.speed != 1 else ""
     print(f"  recorded times, output on{scaled}: {alignment.summary()}")
     return {
-        "lost": float(encoder_lost + laser_lost + duplicates + truth["bytes_overflowed"]),
+        "lost": float(encoder_lost + laser_lost + duplicates + overflowed),
+        "faults": float(len(result.faults)),
         "cpu_percent": 100 * cpu / wall,
         "cpu_s_per_session_s": cpu * setup.speed / setup.duration_s,
         "align_ms": alignment.max_ms,
         "align_p99_ms": alignment.p99_ms,
     }
+
+
+def _sessions(folder: Path) -> dict[str, dict[str, float]]:
+    """The fast sessions (both protocols) and the alignment session, in `folder`."""
+    figures = {
+        protocol: live_session(folder / protocol, Setup(protocol, FAST_SPEED, FAST_DURATION_S))
+        for protocol in PROTOCOLS
+    }
+    figures["alignment"] = live_session(
+        folder / "alignment",
+        Setup(
+            "rigenc-v1",
+            1.0,
+            ALIGN_DURATION_S,
+            encoder_clock_ppm=4000.0,
+            laser_clock_ppm=-300.0,
+            usb_latency=True,
+        ),
+    )
+    return figures
 
 
 def main() -> None:
@@ -268,23 +275,14 @@ def main() -> None:
     hour_s = float(os.environ.get("RIG_BENCH_HOUR_S", "3600"))
     with tempfile.TemporaryDirectory(prefix="rig-bench-session-") as name:
         folder = Path(name)
-        fast = {
-            protocol: live_session(folder / protocol, Setup(protocol, FAST_SPEED, FAST_DURATION_S))
-            for protocol in PROTOCOLS
-        }
-        aligned = live_session(
-            folder / "alignment",
-            Setup(
-                "rigenc-v1",
-                1.0,
-                ALIGN_DURATION_S,
-                encoder_clock_ppm=4000.0,
-                laser_clock_ppm=-300.0,
-                usb_latency=True,
-            ),
-        )
+        quiet = _sessions(folder / "quiet")
+        print("again, with another process keeping one core busy:")
+        with _busy_core():
+            loaded = _sessions(folder / "loaded")
         hour = hour_session(folder, hour_s)
-    new, legacy = fast["rigenc-v1"], fast["legacy-a7"]
+    new, legacy, aligned = quiet["rigenc-v1"], quiet["legacy-a7"], quiet["alignment"]
+    loaded_lost = sum(loaded[protocol]["lost"] for protocol in PROTOCOLS)
+    loaded_faults = sum(figures["faults"] for figures in loaded.values())
     print(
         f"lost_samples={new['lost'] + legacy['lost']:.0f} cpu_percent={new['cpu_percent']:.1f} "
         f"read_hour_s={hour['read_s'] * 3600 / hour_s:.2f} "
@@ -292,7 +290,12 @@ def main() -> None:
         f"align_ms={aligned['align_ms']:.3f} align_p99_ms={aligned['align_p99_ms']:.3f} "
         f"lost_samples_new_firmware={new['lost']:.0f} lost_samples_legacy={legacy['lost']:.0f} "
         f"cpu_percent_legacy={legacy['cpu_percent']:.1f} "
-        f"cpu_s_per_session_s_10x={new['cpu_s_per_session_s']:.3f}"
+        f"cpu_s_per_session_s_10x={new['cpu_s_per_session_s']:.3f} "
+        f"loaded_lost_samples={loaded_lost:.0f} "
+        f"loaded_align_ms={loaded['alignment']['align_ms']:.3f} "
+        f"loaded_align_p99_ms={loaded['alignment']['align_p99_ms']:.3f} "
+        f"loaded_cpu_percent={loaded['rigenc-v1']['cpu_percent']:.1f} "
+        f"loaded_faults={loaded_faults:.0f}"
     )
 
 

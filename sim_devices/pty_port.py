@@ -54,6 +54,7 @@ class PtyPort:
         self.bytes_overflowed = 0  # discarded because the queue was full
         self.overflows = 0  # writes that found the queue full
         self.bytes_discarded = 0  # queued when the host closed the port or it was unplugged
+        self.most_queued_bytes = 0  # the longest the queue has been since the last reset
         self.plug()
 
     @property
@@ -145,6 +146,12 @@ class PtyPort:
                 data = data[: max(room, 0)]
             self._queue += data
             self._send_queued()
+            self.most_queued_bytes = max(self.most_queued_bytes, len(self._queue))
+
+    def reset_most_queued(self) -> None:
+        """Start `most_queued_bytes` again from what waits now."""
+        with self._lock:
+            self.most_queued_bytes = len(self._queue)
 
     def flush(self) -> None:
         """Hand the pty as much of the queue as it takes now (call when it may have drained)."""

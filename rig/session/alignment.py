@@ -4,8 +4,8 @@ encoder and the laser. The issue's target is an inter-stream alignment error bel
 
 A sample's error is its recorded time minus its true time, both on the session clock. The
 encoder's samples are found in the truth by their device time (the board's clock, exact in
-the stream); the laser's by placing the first recorded values in what the sensor sent and
-counting on by the recorded sample numbers. The inter-stream error at an encoder sample is its
+the stream); the laser's by their recorded sample numbers, offset to where the first one was
+truly taken (`laser_rows`). The inter-stream error at an encoder sample is its
 error minus the laser's error at the same true time (the laser's errors, a smooth function of
 time, interpolated between its samples): what a plot of angle against displacement is off by."""
 
@@ -18,7 +18,7 @@ import numpy as np
 
 from rig.session_data import SessionData
 
-PLACING_VALUES = 64  # recorded laser values placed in what was sent
+PLACING_WINDOW_S = 0.05  # the first laser value's recorded time is this near its true one
 
 
 class AlignmentError(ValueError):
@@ -127,30 +127,50 @@ def _encoder_errors(
     return data.angle.time[matched] - true_s, true_s
 
 
+def laser_rows(
+    data: SessionData,
+    truth: dict[str, np.ndarray],
+    session_s: Callable[[np.ndarray], np.ndarray],
+) -> np.ndarray:
+    """The row of each recorded laser value among the values the sensor sent. The recorded
+    sample numbers fix the rows but for one offset; the offsets that put the first value
+    within `PLACING_WINDOW_S` of its true time, and every recorded value on a sent one equal
+    to it, are candidates, and the one whose times agree best with the truth is taken (a
+    support at rest sends runs of equal values, so values alone cannot place them)."""
+    assert data.displacement is not None
+    stream = data.displacement
+    sent = np.asarray(truth["sent"], dtype=bool)
+    digits = np.asarray(truth["digits"])[sent].astype(np.int64)
+    taken_s = session_s(np.asarray(truth["t_sample"])[sent])
+    if len(stream.digits) < 2 or len(digits) < len(stream.digits):
+        raise AlignmentError("too few laser values to place them in what the sensor sent")
+    steps = np.diff(stream.device_time)
+    period = float(np.median(steps[steps > 0]))
+    relative = np.round((stream.device_time - stream.device_time[0]) / period).astype(np.int64)
+    recorded = np.asarray(stream.digits, dtype=np.int64)
+    near = np.searchsorted(taken_s, stream.time[0] - PLACING_WINDOW_S)
+    far = np.searchsorted(taken_s, stream.time[0] + PLACING_WINDOW_S, side="right")
+    best: tuple[float, int] | None = None
+    for start in range(int(near), min(int(far), len(digits) - int(relative[-1]))):
+        rows = start + relative
+        if digits[start] != recorded[0] or not np.array_equal(digits[rows], recorded):
+            continue
+        error = float(np.median(np.abs(stream.time - taken_s[rows])))
+        if best is None or error < best[0]:
+            best = (error, start)
+    if best is None:
+        raise AlignmentError("the recorded laser values are not the ones sent at their numbers")
+    return best[1] + relative
+
+
 def _laser_errors(
     data: SessionData,
     truth: dict[str, np.ndarray],
     session_s: Callable[[np.ndarray], np.ndarray],
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(recorded − true time, true time) of each recorded laser value: the first values placed
-    in what the sensor sent, the rest counted on by their sample numbers."""
+    """(recorded − true time, true time) of each recorded laser value (`laser_rows`)."""
     assert data.displacement is not None
-    stream = data.displacement
+    rows = laser_rows(data, truth, session_s)
     sent = np.asarray(truth["sent"], dtype=bool)
-    digits = np.asarray(truth["digits"])[sent].astype(np.int64)
-    taken = np.asarray(truth["t_sample"])[sent]
-    head = np.asarray(stream.digits[:PLACING_VALUES], dtype=np.int64)
-    if len(head) < PLACING_VALUES or len(digits) < len(head):
-        raise AlignmentError("too few laser values to place them in what the sensor sent")
-    windows = np.lib.stride_tricks.sliding_window_view(digits, len(head))
-    starts = np.flatnonzero((windows == head).all(axis=1))
-    if len(starts) != 1:
-        raise AlignmentError(f"the first recorded laser values match {len(starts)} places")
-    steps = np.diff(stream.device_time)
-    period = float(np.median(steps[steps > 0]))
-    rows = int(starts[0]) + np.round((stream.device_time - stream.device_time[0]) / period)
-    rows = rows.astype(np.int64)
-    if rows[-1] >= len(digits) or not np.array_equal(digits[rows], stream.digits):
-        raise AlignmentError("the recorded laser values are not the ones sent at their numbers")
-    true_s = session_s(taken[rows])
-    return stream.time - true_s, true_s
+    true_s = session_s(np.asarray(truth["t_sample"])[sent][rows])
+    return data.displacement.time - true_s, true_s
