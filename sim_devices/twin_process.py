@@ -33,7 +33,7 @@ from typing import Any
 from sim_devices.clock import PlantClock
 from sim_devices.config import Fault, TwinsConfig
 
-START_TIMEOUT_S = 60.0  # numba compiles the plant's simulator in a fresh process
+START_TIMEOUT_S = 180.0  # numba may compile the plant's simulator in a fresh process
 POLL_S = 0.02  # how often the process looks at its owner and the generator's output
 LINGER_S = 60.0  # without an owner, the longest the twins wait for the generator's clients
 HANG_UP_GRACE_S = 1.0  # no client this long after the owner left: nobody needs the twins
@@ -85,6 +85,9 @@ class _Server:
     def run(self) -> int:
         twins = self.twins.start()
         try:
+            # The simulator is loaded (or compiled) by its first step: here, before anyone
+            # connects, not while a driver waits for a reply within its timeout.
+            twins.plant.advance_to(twins.now())
             clock = twins.clock
             self.connection.send(
                 {

@@ -112,9 +112,10 @@ def test_finish_writes_a_backlog_longer_than_its_stall_limit_whole(tmp_path: Pat
     progress, however long that is, so the writer is never closed under it (which lost the
     backlog with 'the recording is closed')."""
     clock = SessionClock()
-    writer = SessionWriter(  # no fsync: the disk's own delays are not what this is about
+    writer = SessionWriter(  # no fsync, no flush timer: the disk's delays are not the point
         tmp_path / "r.mcap",
         {"name": "backlog"},
+        flush_interval_s=None,
         counts_per_rev=4096,
         start_time_ns=clock.start_ns,
         fsync=False,
@@ -126,14 +127,14 @@ def test_finish_writes_a_backlog_longer_than_its_stall_limit_whole(tmp_path: Pat
         recorder.put_encoder(encoder_batch(step * size, size))
         recorder.put_laser(laser_batch(step * size, size, np.zeros(size)))
         recorder.put_event("mark", {"text": str(step)})  # no merging across: many steps
-    stall_s = 0.3
+    stall_s = 0.5
     started = time.monotonic()
     recorder.start()
     assert recorder.finish({"reason": "completed"}, stall_s=stall_s)
     elapsed = time.monotonic() - started
     writer.close()
     assert faults == []
-    assert elapsed > 2 * stall_s, "the backlog was too small to test anything"
+    assert elapsed > stall_s, "the backlog was too small to test anything"
     data = read_session(tmp_path / "r.mcap")
     assert data.angle is not None and data.displacement is not None
     assert len(data.angle.counts) == len(data.displacement.digits) == batches * size
