@@ -249,3 +249,18 @@ def test_force_replaces_only_once_the_new_output_is_made(tmp_path: Path) -> None
     code, _, stderr, _ = invoke(["import", "csv", str(good), *arguments, "--force"])
     assert code == 0, stderr
     assert out.read_bytes() != earlier  # a new session (its own start time)
+
+
+def test_an_instrument_that_cannot_be_reached_is_one_line() -> None:
+    """The rig's generator address without GPIB support (or without the instrument)."""
+    code, _, stderr, exception = invoke(["upload", "square:4", "--session",
+                                         str(CONFIGS / "session-rig.toml")])
+    assert code == 2
+    assert_one_line_error(stderr, exception, "GPIB0::9::INSTR")
+
+
+def test_the_demo_keeps_an_earlier_demo_without_force(tmp_path: Path) -> None:
+    (tmp_path / "analysis").mkdir()
+    code, _, stderr, exception = invoke(["demo", "--out", str(tmp_path)])
+    assert code == 2
+    assert_one_line_error(stderr, exception, "analysis")
