@@ -10,7 +10,8 @@ import typer
 
 from rig.commands._common import Force, console, refuse_existing_outputs, say
 
-REPORT_OUTPUTS = ("report.md", "report.json", "fit.png", "residual_*.png", "candidates.png")
+REPORT_OUTPUTS = ("report.md", "report.json", "fit.png", "residual_*.png", "candidates.png",
+                  "free_run.png")
 # As rig.identify's EXPERIMENTS (a test checks), spelt here so the help needs no import.
 Experiment = Literal["free-decay", "free-vibration", "driven"]
 EXPERIMENT_HELP = "free-decay (support clamped), free-vibration (pendulums removed) or driven"
@@ -101,4 +102,10 @@ def identify(
         figures = ", ".join(f"{k} {before[k]:.3g} → {after[k]:.3g}" for k in after
                             if k.endswith(("_rms_rad", "_rms_m")) and k in before)
         say(f"{split}: {figures}")
+    free_before = document["error_before"]["heldout"]["free_run"]
+    free_after = document["error_after"]["heldout"]["free_run"]
+    figures = ", ".join(f"{k} {free_before[k]:.3g} → {free_after[k]:.3g}" for k in free_after
+                        if k.endswith(("_rms_rad", "_rms_m")) and k in free_before)
+    say(f"free run: {figures} over {free_after['horizon_s']:.3g} s of "
+        f"{free_after['span_s']:.3g} s")
     say(f"wrote {report / 'report.md'} and {report / 'report.json'}")

@@ -3,6 +3,7 @@ into sessions (MCAP), ready for `rig identify` and `rig analyze`."""
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 from typing import Annotated
@@ -106,25 +107,49 @@ def legacy(
 
 @import_app.command("csv")
 def csv(
-    file: Annotated[Path, typer.Argument(help="CSV file with a header row")],
+    file: Annotated[Path, typer.Argument(help="CSV file (a header row unless --no-header)")],
     out: Annotated[Path, typer.Option("-o", "--out", help="session to write (.mcap)")],
-    time_col: Annotated[str, typer.Option(help="name of the time column")],
-    angle_col: Annotated[str | None, typer.Option(help="name of the angle column")] = None,
-    angle_unit: Annotated[str, typer.Option(help="rad or deg")] = "rad",
+    time_col: Annotated[str | None, typer.Option(
+        help="the time column, by header name or by number from 1 (or give --sample-rate)")]
+        = None,
+    angle_col: Annotated[str | None, typer.Option(
+        help="the angle column, by header name or by number from 1")] = None,
+    angle_unit: Annotated[str, typer.Option(
+        help="rad, deg or counts:N (an encoder's counts, N per revolution)")] = "rad",
     displacement_col: Annotated[str | None, typer.Option(
-        help="name of the displacement column")] = None,
+        help="the displacement column, by header name or by number from 1")] = None,
     displacement_unit: Annotated[str, typer.Option(help="m or mm")] = "m",
-    time_unit: Annotated[str, typer.Option(help="s or ms")] = "s",
+    time_unit: Annotated[str, typer.Option(help="s, ms or us")] = "s",
+    sample_rate: Annotated[float | None, typer.Option(
+        help="no time column: the samples are evenly spaced at this rate [Hz]")] = None,
+    skip_rows: Annotated[int, typer.Option(
+        help="lines before the header row (or before the data with --no-header), e.g. a "
+        "logger's settings")] = 0,
+    header: Annotated[bool, typer.Option(
+        "--header/--no-header", help="whether the first row read names the columns")] = True,
     force: Force = False,
 ) -> None:
-    """Import a plain record: a time column and an angle (or a displacement) column."""
+    """Import a plain record: a time column (or a fixed sample rate) and an angle (or a
+    displacement) column. Non-numeric lines after the data (a logger's `Done`) are left
+    out; jumps in time split the record into segments, each fitted on its own."""
     from rig.identify.imports import import_csv
     from rig.recording import write_session
 
     if not file.exists():
         raise FileNotFoundError(f"{file}: no such file")
     refuse_existing_file(out, force)
-    data = import_csv(file, time_col, angle_col, angle_unit, displacement_col,
-                      displacement_unit, time_unit)
-    write_session(out, data, replace=force)
+    imported = import_csv(file, time_col, angle_col, angle_unit, displacement_col,
+                          displacement_unit, time_unit, sample_rate, skip_rows, header)
+    write_session(out, imported.data, replace=force)
+    stream = imported.data.angle or imported.data.displacement
+    assert stream is not None
+    say(f"{len(stream.time)} samples over {stream.time[-1]:.3f} s")
+    segments = imported.notes.get("segments")
+    if isinstance(segments, list):
+        gaps = [b[0] - a[1] for a, b in itertools.pairwise(segments)]
+        say(f"{len(segments)} segments, split at gaps of {min(gaps):.3g}-{max(gaps):.3g} s "
+            "(each is fitted on its own states)")
+    if "trailer_left_out" in imported.notes:
+        say("left out after the data: "
+            + json.dumps(imported.notes["trailer_left_out"], ensure_ascii=False))
     say(f"wrote {out}")

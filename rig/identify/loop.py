@@ -43,7 +43,7 @@ from rig.identify.fitting import (
     integrated_lags,
     model_parameter,
 )
-from rig.identify.metrics import error_summary
+from rig.identify.metrics import FreeRun, error_summary, free_run_summary, free_runs
 from rig.identify.residuals import Analysis, analyse, collect, describe
 from rig.identify.screening import Candidate, Screen, screen
 from rig.identify.settings import IdentifySettings
@@ -57,6 +57,12 @@ Progress = Callable[[str], None]
 STATE_ITERATIONS = 10  # per window; its few states converge fast from a local fit
 SHORT_HORIZON_S = 0.3  # [s] the first, short windows of a driven fit
 REPAIR_ITERATIONS = 10
+# A window the base model cannot follow at all (a hand on the pendulum, a knock the record
+# does not mark) is left out of the fit and of the held-out set, so it cannot bias the
+# rest: its residual's RMS is above this many times the median window's and above
+# POOR_FLOORS noise floors (weights). Said in the report (`windows.left_out`).
+POOR_FACTOR = 5.0
+POOR_FLOORS = 5.0
 
 
 @dataclass
@@ -74,8 +80,17 @@ class Stage:
     effects: list[AddedEffect]
     heldout_point: Point
     heldout_residuals: list[np.ndarray]
-    errors: dict[str, dict[str, float]]
+    errors: dict[str, dict[str, object]]
     analyses: dict[str, Analysis]
+    free_runs: list[FreeRun] = field(default_factory=list)  # over held-out stretches
+
+    def with_free_run(self, study: Study) -> Stage:
+        """This stage with its free-run validation (`metrics.free_runs`) over the held-out
+        windows' stretches, in `errors["heldout"]["free_run"]`."""
+        runs = free_runs(study, self.heldout_point, study.heldout_windows)
+        errors = {**self.errors, "heldout": {**self.errors["heldout"],
+                                              "free_run": free_run_summary(runs)}}
+        return replace(self, errors=errors, free_runs=runs)
 
     @property
     def params(self) -> ParameterVector:
@@ -156,7 +171,7 @@ class Identifier:
         else:
             heldout_point, heldout_residuals = study.problem.fit_states(
                 heldout_point, study.heldout_windows, STATE_ITERATIONS)
-        errors = {
+        errors: dict[str, dict[str, object]] = {
             "fit": error_summary(study, fit.point, fit.which, fit.residuals, horizon),
             "heldout": error_summary(study, heldout_point, study.heldout_windows,
                                      heldout_residuals, horizon),
@@ -205,7 +220,32 @@ class Identifier:
                 rms = float(np.sqrt(np.mean(series.residual**2)))
                 study.evaluator.sigma[name] = max(floor, min(rms, 10.0 * floor))
         fit = self._repair_fit(self.fit(point, params, "the base model"))
-        return self.stage(fit, [])
+        stage = self.stage(fit, [])
+        if self._leave_out_poor(stage):
+            fit = self._repair_fit(self.fit(fit.point, params, "the base model without the "
+                                            "windows it cannot follow"))
+            stage = self.stage(fit, [])
+        return stage
+
+    def _leave_out_poor(self, stage: Stage) -> bool:
+        """Mark the windows the base model cannot follow at all (POOR_FACTOR, POOR_FLOORS)
+        as left out; whether any was. Fit and held-out windows are judged alike, each
+        against its own set's median, while enough of both remain."""
+        study, marked = self.study, False
+        for which, residuals in ((stage.fit.which, stage.fit.residuals),
+                                 (study.heldout_windows, stage.heldout_residuals)):
+            rms = np.array([float(np.sqrt(np.mean(r**2))) if len(r) else 0.0
+                            for r in residuals])
+            limit = max(POOR_FACTOR * float(np.median(rms)), POOR_FLOORS)
+            poor = [w for w, value in zip(which, rms, strict=True) if value > limit]
+            if poor and len(which) - len(poor) >= 2:
+                for w in poor:
+                    study.windows[w].left_out = (
+                        f"the model cannot follow it: residual {rms[which.index(w)]:.3g} "
+                        f"noise floors RMS, {rms[which.index(w)] / np.median(rms):.3g}× "
+                        "the median window's")
+                marked = True
+        return marked
 
     def _repair_fit(self, fit: FitResult) -> FitResult:
         """Refit once more if some window had to be restarted after the fit: from a
@@ -363,6 +403,7 @@ class Identifier:
             polished = self.fit(better.fit.point, better.params, "the model kept")
             stage = self.stage(polished, better.effects) if polished.cost < better.fit.cost \
                 else better
+        before, stage = before.with_free_run(self.study), stage.with_free_run(self.study)
         unexplained = []
         if not self.white(stage):
             for name, analysis in stage.analyses.items():

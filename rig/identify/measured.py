@@ -33,6 +33,12 @@ DISTURBANCE_EVENTS = ("flick", "kick", "disturbance")
 # Session metadata that sets a model value for that session only (sessions at several
 # supply voltages are what separates the circuit's effects from the force scale).
 SESSION_VALUES = {"supply_voltage_v": "supply.voltage"}
+# A pause in a signal's samples longer than this many of its sample spacings, and than
+# GAP_MIN_S, splits its session into segments (a logger that writes packets with seconds
+# between them): windows never span one, and each segment is judged on its own. Shorter holes
+# (a laser's dropouts) stay inside windows, which simulate across them.
+GAP_SPACINGS = 20.0
+GAP_MIN_S = 0.25
 
 
 @dataclass
@@ -93,8 +99,32 @@ class Run:
         return min(s.time[-1] for s in self.signals.values())
 
     @property
+    def segments(self) -> list[tuple[float, float]]:
+        """Stretches where every signal is sampled without a gap (`segments_of`), in time
+        order."""
+        out = [(self.start, self.end)]
+        for signal in self.signals.values():
+            pieces = segments_of(signal.time)
+            out = [(max(a, c), min(b, d)) for a, b in out for c, d in pieces
+                   if min(b, d) > max(a, c)]
+        return out
+
+    @property
     def on_edges(self) -> np.ndarray:
         return self.edge_times[1:][self.edge_levels[1:] == 1]
+
+
+def segments_of(time: np.ndarray) -> list[tuple[float, float]]:
+    """(first, last) sample time of each stretch of sorted `time` without a gap (a pause
+    longer than GAP_SPACINGS median spacings and GAP_MIN_S)."""
+    if len(time) < 2:
+        return [(float(time[0]), float(time[-1]))] if len(time) else []
+    spacing = np.diff(time)
+    limit = max(GAP_SPACINGS * float(np.median(spacing)), GAP_MIN_S)
+    cuts = np.flatnonzero(spacing > limit)
+    starts = np.concatenate(([0], cuts + 1))
+    ends = np.concatenate((cuts, [len(time) - 1]))
+    return [(float(time[a]), float(time[b])) for a, b in zip(starts, ends, strict=True)]
 
 
 def _changes(level: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -99,6 +99,17 @@ def _correlations(stage: Stage) -> dict[str, Any]:
     return {"names": names, "matrix": np.round(corr, 4).tolist(), "strong": strong}
 
 
+def _left_out(result: Identification) -> list[dict[str, Any]]:
+    """What was not fitted, and why: stretches the data showed were not free motion, and
+    windows the model could not follow at all."""
+    study = result.study
+    out = [{"session": study.runs[s.run].name, "t0": s.t0, "t1": s.t1, "reason": s.reason}
+           for s in study.plan.left_out]
+    out += [{"session": study.runs[w.run].name, "t0": w.t0, "t1": w.t1, "heldout": w.heldout,
+             "reason": w.left_out} for w in study.windows if w.left_out]
+    return sorted(out, key=lambda e: (e["session"], e["t0"]))
+
+
 def report_document(result: Identification) -> dict[str, Any]:
     study = result.study
     after = parameter_table(result, result.after)
@@ -108,10 +119,13 @@ def report_document(result: Identification) -> dict[str, Any]:
         "sessions": [run.name for run in study.runs],
         "switching_edges": {run.name: run.metadata.get("switching_edges", "none")
                             for run in study.runs},
-        "windows": {"length_s": study.setup.window_s, "fit": len(study.fit_windows),
+        "windows": {"length_s": study.setup.window_s, "length_choice": study.plan.note,
+                    "fit": len(study.fit_windows),
                     "heldout": len(study.heldout_windows), "heldout_choice": study.holdout,
                     "intervals": [{"session": study.runs[w.run].name, "t0": w.t0, "t1": w.t1,
-                                   "heldout": w.heldout} for w in study.windows]},
+                                   "heldout": w.heldout} for w in study.windows
+                                  if not w.left_out],
+                    "left_out": _left_out(result)},
         "parameters": after,
         "parameters_before": parameter_table(result, result.before),
         "effects_added": _effects(result, after),
@@ -165,6 +179,43 @@ def _plot_fit(result: Identification, directory: Path) -> Path:
     axes[-1][1].set_xlabel("time [s]")
     figure.tight_layout()
     path = directory / "fit.png"
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path
+
+
+def _plot_free_run(result: Identification, directory: Path) -> Path | None:
+    """The free run (one fitted state, no restarts) over the longest held-out stretch,
+    before and after, on the measured record; the end of its predictable part marked."""
+    import matplotlib.pyplot as plt
+
+    runs = {"before": result.before.free_runs, "after": result.after.free_runs}
+    if not runs["after"]:
+        return None
+    longest = max(range(len(runs["after"])),
+                  key=lambda k: runs["after"][k].t1 - runs["after"][k].t0)
+    signals = list(runs["after"][longest].measured)
+    figure, axes = plt.subplots(len(signals), 1, figsize=(11, 3.2 * len(signals)),
+                                squeeze=False)
+    session = result.study.runs[runs["after"][longest].run].name
+    for row, signal in enumerate(signals):
+        ax = axes[row][0]
+        after = runs["after"][longest]
+        ax.plot(after.time[signal], after.measured[signal], ".", ms=2, color="0.5",
+                label="measured")
+        for label, free in runs.items():
+            match = [r for r in free if r.run == after.run and r.t0 == after.t0]
+            if match and signal in match[0].predicted:
+                line, = ax.plot(match[0].time[signal], match[0].predicted[signal], "-", lw=1,
+                                label=f"free run, {label}")
+                ax.axvline(match[0].horizon_end, color=line.get_color(), ls=":", lw=0.8)
+        ax.set_title(f"{signal}: model run from one fitted state ({session}; dotted: end of "
+                     "the predictable part)")
+        ax.set_ylabel(UNITS[signal])
+        ax.legend(loc="best", fontsize=8)
+    axes[-1][0].set_xlabel("time [s]")
+    figure.tight_layout()
+    path = directory / "free_run.png"
     figure.savefig(path, dpi=110)
     plt.close(figure)
     return path
@@ -265,6 +316,23 @@ def _error_rows(document: dict[str, Any]) -> list[str]:
     return rows
 
 
+def _free_run_lines(document: dict[str, Any]) -> list[str]:
+    before = document["error_before"]["heldout"].get("free_run", {})
+    after = document["error_after"]["heldout"].get("free_run", {})
+    keys = [k for k in after if k.endswith(("_rms_rad", "_rms_m"))]
+    if not keys:
+        return []
+    lines = ["Free run over the held-out stretches (the model simulated from one fitted state "
+             "to the end of each stretch, counted while its error stays below half the "
+             "signal's spread):", "", "| figure | before | after |", "|---|---|---|"]
+    lines += [f"| {k} | {_fmt(before.get(k, float('nan')))} | {_fmt(after[k])} |"
+              for k in keys]
+    lines += [f"| horizon_s (of span_s) | {_fmt(before.get('horizon_s', float('nan')))} of "
+              f"{_fmt(before.get('span_s', float('nan')))} | {_fmt(after['horizon_s'])} of "
+              f"{_fmt(after['span_s'])} |", ""]
+    return lines
+
+
 def markdown(document: dict[str, Any], plots: list[Path]) -> str:
     lines = [f"# Identification report: {document['experiment']}", ""]
     lines += [f"Model: {document['model']}. Sessions: {', '.join(document['sessions'])}.",
@@ -275,6 +343,13 @@ def markdown(document: dict[str, Any], plots: list[Path]) -> str:
               f"**Result:** {len(document['effects_added'])} effect(s) added; the loop stopped "
               f"because {document['stop_reason']}.", ""]
     lines += ["## Error before and after", "", *_error_rows(document), ""]
+    lines += _free_run_lines(document)
+    left = document["windows"]["left_out"]
+    if left:
+        lines += ["## Left out", "", "Not fitted and not used to judge:", ""]
+        lines += [f"- {e['session']} {e['t0']:.3f}–{e['t1']:.3f} s: {e['reason']}"
+                  for e in left]
+        lines.append("")
     lines += ["## Parameters", "", "| parameter | value | standard error | unit |",
               "|---|---|---|---|"]
     for name, entry in document["parameters"].items():
@@ -339,6 +414,9 @@ def write_report(result: Identification, directory: str | Path) -> dict[str, Any
     directory.mkdir(parents=True, exist_ok=True)
     document = report_document(result)
     plots = [_plot_fit(result, directory), *_plot_residuals(result, directory)]
+    free_run = _plot_free_run(result, directory)
+    if free_run is not None:
+        plots.append(free_run)
     candidates = _plot_candidates(result, directory)
     if candidates is not None:
         plots.append(candidates)

@@ -21,6 +21,11 @@ class WindowSettings(StrictModel):
         description="window length, driven sessions [s]; windows start at relay closings so "
         "the current starts from 0 exactly",
     )
+    min_windows: int = Field(
+        9, ge=4, le=1000,
+        description="free experiments: windows are shortened (to 0.1 s at least) until the "
+        "free motion gives this many, fit and held out together",
+    )
     initial_fit_span_s: float = Field(
         0.02, gt=0, le=1, description="half-span of the local fit giving a window's first "
         "guess of its initial state [s]",

@@ -35,7 +35,14 @@ from rig.identify.initial import (
 )
 from rig.identify.measured import Run, prepare_run
 from rig.identify.settings import IdentifySettings
-from rig.identify.windows import Window, assign_holdout, make_windows
+from rig.identify.windows import (
+    Window,
+    WindowPlan,
+    assign_holdout,
+    make_windows,
+    plan_windows,
+    signal_within,
+)
 from rig.model import RigModel
 from rig.session_data import SessionData
 
@@ -53,14 +60,15 @@ class Study:
     generic: tuple[Effect, ...]
     ties: dict[str, str]  # qualified tied parameter -> its source
     superset: RigModel  # every dynamics candidate at its null (values refreshed per use)
+    plan: WindowPlan  # the stretches fitted, those left out, the window length
 
     @property
     def fit_windows(self) -> list[int]:
-        return [k for k, w in enumerate(self.windows) if not w.heldout]
+        return [k for k, w in enumerate(self.windows) if not w.heldout and not w.left_out]
 
     @property
     def heldout_windows(self) -> list[int]:
-        return [k for k, w in enumerate(self.windows) if w.heldout]
+        return [k for k, w in enumerate(self.windows) if w.heldout and not w.left_out]
 
     def session_runs(self, heldout: bool = False) -> list[int]:
         """The sessions that have fit windows (or, `heldout`, those held out whole)."""
@@ -170,14 +178,23 @@ def build_study(
         ("displacement",) if experiment == "free-vibration" else ("angle", "displacement"))
     runs = [prepare_run(data, name, signals, settings.displacement_rate_hz, point_rate)
             for name, data in sessions]
-    rests = [{s: rest_level(run.signals[s]) for s in signals} for run in runs]
+    plan = plan_windows(runs, window_s, experiment == "driven", experiment != "driven",
+                        settings.windows.min_windows)
+    # First guesses from each run's longest free stretch (not across its gaps, nor from a
+    # hand's motion).
+    longest = [max((s for s in plan.stretches if s.run == k), key=lambda s: s.t1 - s.t0,
+                   default=None) for k in range(len(runs))]
+    free_part = [{s: (signal_within(run.signals[s], stretch.t0, stretch.t1) if stretch else
+                      run.signals[s]) for s in signals}
+                 for run, stretch in zip(runs, longest, strict=True)]
+    rests = [{s: rest_level(part[s]) for s in signals} for part in free_part]
     plain_omega = None
     if config is None and experiment == "free-decay":
-        plain_omega = small_swing_omega(runs[0].signals["angle"], rests[0]["angle"][0])
-    setup = make_setup(experiment, config, window_s, plain_omega, free, fixed, values)
+        plain_omega = small_swing_omega(free_part[0]["angle"], rests[0]["angle"][0])
+    setup = make_setup(experiment, config, plan.length, plain_omega, free, fixed, values)
     model = setup.model
     if setup.plain is not None:
-        c, sigma = plain_losses(runs[0].signals["angle"], rests[0]["angle"][0], plain_omega,
+        c, sigma = plain_losses(free_part[0]["angle"], rests[0]["angle"][0], plain_omega,
                                 setup.plain.inertia)
         model = model.with_values({"viscous_theta.c": c, "coulomb.sigma_theta": sigma})
     offsets = np.zeros((len(runs), 2))
@@ -186,7 +203,7 @@ def build_study(
             offsets[k, 0] = rest["angle"][0] - model.hanging_angle
         if "displacement" in rest:
             offsets[k, 1] = rest["displacement"][0]
-    windows = make_windows(runs, window_s, at_closings=experiment == "driven")
+    windows = make_windows(runs, plan.length, experiment == "driven", plan)
     holdout = assign_holdout(windows, len(runs), settings.holdout, settings.holdout_every)
     ranges = _ranges(runs, offsets)
     candidates = effects_for(experiment)
@@ -196,7 +213,7 @@ def build_study(
     evaluator = Evaluator(runs, windows, signals, setup.tolerances, sigma, ties)
     problem = Problem(evaluator, setup.state_indices)
     study = Study(setup, runs, windows, evaluator, problem, holdout, ranges, candidates,
-                  generic, ties, superset)
+                  generic, ties, superset, plan)
     states = initial_states(runs, windows, setup, offsets, model,
                             settings.windows.initial_fit_span_s)
     sessions = tuple({name: model.values[name] for name in setup.per_session} for _ in runs)
