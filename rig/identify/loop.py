@@ -57,10 +57,11 @@ Progress = Callable[[str], None]
 STATE_ITERATIONS = 10  # per window; its few states converge fast from a local fit
 SHORT_HORIZON_S = 0.3  # [s] the first, short windows of a driven fit
 REPAIR_ITERATIONS = 10
-# A window the base model cannot follow at all (a hand on the pendulum, a knock the record
-# does not mark) is left out of the fit and of the held-out set, so it cannot bias the
-# rest: its residual's RMS is above this many times the median window's and above
-# POOR_FLOORS noise floors (weights). Said in the report (`windows.left_out`).
+# A window the base model cannot follow at all in a free experiment (a hand on the
+# pendulum, a knock the record does not mark) is left out of the fit and of the held-out
+# set, so it cannot bias the rest: its residual's RMS is above this many times the median
+# window's and above POOR_FLOORS noise floors (weights). Said in the report
+# (`windows.left_out`).
 POOR_FACTOR = 5.0
 POOR_FLOORS = 5.0
 
@@ -221,7 +222,10 @@ class Identifier:
                 study.evaluator.sigma[name] = max(floor, min(rms, 10.0 * floor))
         fit = self._repair_fit(self.fit(point, params, "the base model"))
         stage = self.stage(fit, [])
-        if self._leave_out_poor(stage):
+        # Free experiments only: in a driven session the windows the base model follows
+        # worst are where a missing effect of the forcing shows most (a saturating coil at
+        # the largest currents), evidence that must stay in.
+        if study.setup.experiment != "driven" and self._leave_out_poor(stage):
             fit = self._repair_fit(self.fit(fit.point, params, "the base model without the "
                                             "windows it cannot follow"))
             stage = self.stage(fit, [])

@@ -36,9 +36,9 @@ SESSION_VALUES = {"supply_voltage_v": "supply.voltage"}
 # A pause in a signal's samples longer than this many of its sample spacings, and than
 # GAP_MIN_S, splits its session into segments (a logger that writes packets with seconds
 # between them): windows never span one, and each segment is judged on its own. Shorter holes
-# (a laser's dropouts) stay inside windows, which simulate across them.
+# (a laser's dropouts, 0.1-0.4 s) stay inside windows, which simulate across them.
 GAP_SPACINGS = 20.0
-GAP_MIN_S = 0.25
+GAP_MIN_S = 0.5
 
 
 @dataclass

@@ -210,8 +210,12 @@ def _stretches(run_index: int, run: Run, free: bool) -> tuple[list[Stretch], lis
     return [s for s in fitted if s.t1 > s.t0], sorted(left, key=lambda s: s.t0)
 
 
-def _count(stretches: list[Stretch], length: float) -> int:
-    return sum(int(np.floor((s.t1 - s.t0) / length + 1e-9)) for s in stretches)
+def _count(runs: list[Run], plan: WindowPlan, at_closings: bool) -> int:
+    """How many windows the plan gives (those where something moves)."""
+    try:
+        return len(make_windows(runs, plan.length, at_closings, plan))
+    except ValueError:
+        return 0
 
 
 def plan_windows(runs: list[Run], length: float, at_closings: bool, free: bool,
@@ -228,19 +232,17 @@ def plan_windows(runs: list[Run], length: float, at_closings: bool, free: bool,
         raise ValueError("no free motion in the data: every stretch was left out ("
                          + "; ".join(f"{runs[s.run].name} {s.t0:.2f}-{s.t1:.2f} s: "
                                      f"{s.reason}" for s in left) + ")")
-    note = ""
-    if not at_closings and _count(fitted, length) < min_windows:
+    plan = WindowPlan(length, fitted, left)
+    if not at_closings and _count(runs, plan, at_closings) < min_windows:
         spacing = max(float(np.median(np.diff(s.time))) for run in runs
                       for s in run.signals.values())
         shortest = max(MIN_WINDOW_S, MIN_WINDOW_SAMPLES * spacing)
-        chosen = length
-        while chosen > shortest and _count(fitted, chosen) < min_windows:
-            chosen = max(shortest, chosen * 0.9)
+        while plan.length > shortest and _count(runs, plan, at_closings) < min_windows:
+            plan.length = max(shortest, plan.length * 0.9)
         total = sum(s.t1 - s.t0 for s in fitted)
-        note = (f"shortened from {length:g} s: the free motion lasts {total:.3g} s, "
-                f"{min_windows} windows wanted")
-        length = chosen
-    return WindowPlan(length, fitted, left, note)
+        plan.note = (f"shortened from {length:g} s: the free motion lasts {total:.3g} s, "
+                     f"{min_windows} windows wanted")
+    return plan
 
 
 def _boundaries(run: Run, stretch: Stretch, length: float, at_closings: bool) -> np.ndarray:
