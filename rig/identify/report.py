@@ -155,6 +155,15 @@ def report_document(result: Identification) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------------- plots
+def _saved(figure: Any, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path
+
+
 def _plot_fit(result: Identification, directory: Path) -> Path:
     import matplotlib.pyplot as plt
 
@@ -177,11 +186,7 @@ def _plot_fit(result: Identification, directory: Path) -> Path:
             ax.legend(loc="best", fontsize=8)
     axes[-1][0].set_xlabel("time [s]")
     axes[-1][1].set_xlabel("time [s]")
-    figure.tight_layout()
-    path = directory / "fit.png"
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return _saved(figure, directory / "fit.png")
 
 
 def _plot_free_run(result: Identification, directory: Path) -> Path | None:
@@ -214,11 +219,7 @@ def _plot_free_run(result: Identification, directory: Path) -> Path | None:
         ax.set_ylabel(UNITS[signal])
         ax.legend(loc="best", fontsize=8)
     axes[-1][0].set_xlabel("time [s]")
-    figure.tight_layout()
-    path = directory / "free_run.png"
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return _saved(figure, directory / "free_run.png")
 
 
 def _series(result: Identification, stage: Stage) -> dict[str, SignalResiduals]:
@@ -262,11 +263,7 @@ def _plot_residuals(result: Identification, directory: Path) -> list[Path]:
             axes[2].set_title(f"mean residual against {regressor} (strongest η² before)")
             axes[2].set_xlabel(regressor)
             axes[2].legend(fontsize=8)
-        figure.tight_layout()
-        path = directory / f"residual_{signal}.png"
-        figure.savefig(path, dpi=110)
-        plt.close(figure)
-        paths.append(path)
+        paths.append(_saved(figure, directory / f"residual_{signal}.png"))
     return paths
 
 
@@ -283,11 +280,7 @@ def _plot_candidates(result: Identification, directory: Path) -> Path | None:
     ax.barh(names, values, color=colours)
     ax.set_xscale("log")
     ax.set_xlabel("explained sum of squares, first round (green: significant)")
-    figure.tight_layout()
-    path = directory / "candidates.png"
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return _saved(figure, directory / "candidates.png")
 
 
 # ---------------------------------------------------------------------------------- markdown
