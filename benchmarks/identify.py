@@ -65,6 +65,12 @@ def report(
         f"effects found {found} ({verdict}); {len(result.study.windows)} windows, "
         f"{result.study.evaluator.simulations} window simulations"
     )
+    free = {when: getattr(result, when).errors["heldout"]["free_run"]
+            for when in ("before", "after")}
+    figures = ", ".join(f"{k} {free['before'][k]:.3g} → {v:.3g}" for k, v in free["after"].items()
+                        if k.endswith(("_rms_rad", "_rms_m")) and k in free["before"])
+    print(f"  held-out free run: {figures} over {free['after']['horizon_s']:.3g} s of "
+          f"{free['after']['span_s']:.3g} s")
 
 
 def driven_case(directory: Path) -> Callable[[], Identification]:
