@@ -72,3 +72,7 @@ def test_plain_pendulum_from_csv(tmp_path) -> None:
     heldout = [(w["t0"], w["t1"]) for w in document["windows"]["intervals"] if w["heldout"]]
     noise = noise_rms(model, data, "angle", DURATION, initial=initial, within=heldout)
     assert_explained(before, after, noise)
+    # Over whole held-out stretches from one state each, the drag found shows too.
+    free = [document[f"error_{when}"]["heldout"]["free_run"] for when in ("before", "after")]
+    assert free[1]["angle_rms_rad"] < free[0]["angle_rms_rad"]
+    assert free[1]["horizon_s"] == free[1]["span_s"] > 0.5 * DURATION
