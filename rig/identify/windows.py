@@ -75,7 +75,7 @@ def settling_time(signal: Signal) -> float:
     before the last sample that differs from the final value by more than the motion
     threshold. Around the final stop the model's stick decision flips from one turning point
     to the next as the friction changes, so the cost jumps there; the fit must not see it.
-    The end of the record when it never settles (still for less than a period at its end)."""
+    The end of the record when it never settles."""
     band = 0.5 * MIN_MOTION_FLOORS * signal.floor
     away = np.flatnonzero(np.abs(signal.value - np.median(signal.value[-MIN_SAMPLES:])) > band)
     if len(away) == 0 or away[-1] >= len(signal.value) - MIN_SAMPLES:
@@ -84,9 +84,6 @@ def settling_time(signal: Signal) -> float:
     times, _ = turning_points(signal)
     gaps = np.diff(times[times <= moving_until])
     period = 2.0 * float(np.median(gaps[-6:])) if len(gaps) else 0.0
-    if float(signal.time[-1]) - moving_until < period:
-        # Still for less than a period: a record that ends near a turning point, not a stop.
-        return float(signal.time[-1])
     return moving_until - period
 
 

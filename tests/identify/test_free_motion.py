@@ -66,6 +66,3 @@ def test_a_start_held_at_the_release_angle_is_fitted_from_the_release() -> None:
     # The release is found to within the time the swing takes to leave the stillness band.
     assert release - 0.01 <= held.t1 <= release + 0.05
     assert plan.stretches[0].t0 == held.t1
-    # Still swinging at the end (near a turning point): fitted to the end, no final stop.
-    assert plan.stretches[-1].t1 == time[-1]
-    assert not any(s.reason == "after the final stop" for s in plan.left_out)
