@@ -180,9 +180,10 @@ def build_study(
             for name, data in sessions]
     plan = plan_windows(runs, window_s, experiment == "driven", experiment != "driven",
                         settings.windows.min_windows)
-    # First guesses from each run's longest free stretch (not across its gaps, nor from a
-    # hand's motion).
-    longest = [max((s for s in plan.stretches if s.run == k), key=lambda s: s.t1 - s.t0,
+    # First guesses of a free experiment from each run's longest free stretch (not across
+    # its gaps, nor from a hand's motion); a driven run's from all of it.
+    longest = [None if experiment == "driven" else
+               max((s for s in plan.stretches if s.run == k), key=lambda s: s.t1 - s.t0,
                    default=None) for k in range(len(runs))]
     free_part = [{s: (signal_within(run.signals[s], stretch.t0, stretch.t1) if stretch else
                       run.signals[s]) for s in signals}
