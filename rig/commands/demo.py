@@ -15,6 +15,7 @@ from typing import Annotated
 import typer
 
 from rig.commands._common import Force, console, refuse_existing_outputs, say
+from rig.commands.recover import EXIT_RECOVERED_WITH_LOSS
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 # The twins flick the pendulums this long after output-on (configs/twins.toml); the prediction
@@ -25,6 +26,9 @@ DEMO_OUTPUTS = (
     "killed.mcap.part",
 )
 RIG = [sys.executable, "-m", "rig.cli"]
+# Exit codes that are the story, not a failure: a killed session's file lost what its writer
+# held since the last flush, and `rig recover` says so with its own code.
+EXPECTED_EXIT_CODES = {"recover": (0, EXIT_RECOVERED_WITH_LOSS)}
 OFF_LIMIT_S = 2.0  # the guardian's promise: output off this soon after the runner died
 PROCESS_END_TIMEOUT_S = 30.0
 
@@ -129,7 +133,7 @@ def demo(
         say(f"$ rig {' '.join(arguments)}{' &' if callable(step) else ''}", "dim")
         started = time.monotonic()
         code = step() if callable(step) else subprocess.run([*RIG, *step], check=False).returncode
-        if code != 0:
+        if code not in EXPECTED_EXIT_CODES.get(arguments[0], (0,)):
             console.print(f"[bold red]step {number} failed (exit {code})")
             raise typer.Exit(code)
         console.print(f"[green]done in {time.monotonic() - started:.1f} s")
