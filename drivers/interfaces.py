@@ -115,3 +115,20 @@ class WaveformGenerator(Protocol):
     def capabilities(self) -> dict[str, object]:
         """What it can do: memory size, point-rate range, confirmed commands."""
         ...
+
+
+@runtime_checkable
+class SupplyVoltage(Protocol):
+    """The solenoid's supply amplitude, where something other than a hand sets it: a
+    programmable supply (none chosen yet; its twin is `sim_devices.supply.SupplyTwin`)."""
+
+    def open(self) -> None: ...
+    def close(self) -> None: ...
+    def identify(self) -> str: ...
+    def set_voltage(self, volts: float) -> float:
+        """Set the amplitude [V]; returns what the supply reports it is now."""
+        ...
+
+    def voltage(self) -> float:
+        """The amplitude the supply reports [V]."""
+        ...

@@ -263,6 +263,19 @@ class Plant:
         wait = (phase - values["supply.phase"] - omega * time) % (2 * math.pi)
         return time + wait / omega
 
+    @property
+    def supply_voltage(self) -> float:
+        """The supply amplitude the plant runs at now [V]."""
+        with self._lock:
+            return float(self.model.values["supply.voltage"])
+
+    def set_supply_voltage(self, volts: float) -> float:
+        """The supply amplitude from the horizon on (the past is fixed); returns that time."""
+        with self._lock:
+            self.model = self.model.with_voltage(volts)
+            self._sim.set_values(self.model)
+            return self._latest * self._dt
+
     def kick(self, delta_theta_dot: float, at: float | None = None) -> float:
         """A flick adding `delta_theta_dot` [rad/s] to θ̇ at plant time `at` (default: as soon
         as possible). Returns the time it takes effect."""

@@ -1,6 +1,7 @@
 """All three twins and the plant, started together in-process (threads) from a twins config:
 `with TwinRig(config, speed=10.0) as twins:` gives `twins.encoder_port`, `twins.laser_port`,
-`twins.awg_resource` for the drivers, `twins.inject(fault)` and `twins.truth()`."""
+`twins.awg_resource` for the drivers, `twins.supply` (the programmable supply the plant takes
+its voltage from), `twins.inject(fault)` and `twins.truth()`."""
 
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ from sim_devices.config import Fault, PlantConfig, TwinsConfig
 from sim_devices.faults import FaultSchedule
 from sim_devices.ild1700 import Ild1700Twin
 from sim_devices.plant import Plant, PlantTruth
+from sim_devices.supply import SupplyTwin
 from sim_devices.wavetek75 import GeneratorState, Wavetek75Twin
 
 
@@ -86,6 +88,7 @@ class TwinRig:
             config.laser, self.run_dir / "laser", self.plant, self.faults, self.seed, step, keep
         )
         self.awg = Wavetek75Twin(config.awg, self.plant, self.faults)
+        self.supply = SupplyTwin(self.plant)  # the plant's supply amplitude, settable
         self._started = False
 
     # ------------------------------------------------------------------ life cycle

@@ -1,6 +1,6 @@
 """Regime maps drawn as the thesis's distribution diagrams (Fig. 6.15: switching frequency on
 x, supply voltage on y, one marker per regime found), and the cell-by-cell agreement with a
-thesis table."""
+thesis table or a measured map."""
 
 from __future__ import annotations
 
@@ -98,8 +98,8 @@ def agreement_picture(regimes: Regimes, table: ThesisTable, score: TableScore, p
     axis.set(
         xlabel="switching frequency [Hz]",
         ylabel="supply voltage [V]",
-        title=f"Table {table.table} (2φ = {table.angle_deg:g}°): Jaccard per cell, "
-        f"mean {score.score:.2f}  (top: simulated, bottom: thesis)",
+        title=f"{table.title} (2φ = {table.angle_deg:g}°): Jaccard per cell, "
+        f"mean {score.score:.2f}  (top: simulated, bottom: {table.source})",
     )
     figure.colorbar(image, ax=axis, label="Jaccard")
     figure.tight_layout()

@@ -50,9 +50,14 @@ CellKey = tuple[float, float, float]  # (subtended angle [deg], frequency [Hz], 
 
 @dataclass(frozen=True)
 class ThesisTable:
-    table: str  # "6.1", "6.2", "6.3"
+    table: str  # "6.1", "6.2", "6.3"; or a measured map's name
     angle_deg: float
     cells: dict[tuple[float, float], frozenset[str]]  # (frequency, voltage) -> regimes seen
+    source: str = "thesis"  # who saw them: the thesis, or a measured map (a campaign's)
+
+    @property
+    def title(self) -> str:
+        return f"Table {self.table}" if self.source == "thesis" else self.table
 
 
 def load_tables(path: Path | None = None) -> dict[float, ThesisTable]:
@@ -78,6 +83,21 @@ def load_tables(path: Path | None = None) -> dict[float, ThesisTable]:
 
 
 THESIS_TABLES = load_tables()
+
+
+def tables_from_map(
+    regimes: Mapping[CellKey, Iterable[str]], name: str, source: str = "measured"
+) -> dict[float, ThesisTable]:
+    """A measured map (a campaign's regime-map.csv) as reference tables, one per angle, to
+    score a simulated map against as the thesis's are. Cells where no run was classified are
+    left out, as the thesis left blank the cells it did not fill."""
+    tables: dict[float, ThesisTable] = {}
+    for (angle, frequency, voltage), found in sorted(regimes.items()):
+        labels = frozenset(found)
+        if labels:
+            table = tables.setdefault(angle, ThesisTable(name, angle, {}, source))
+            table.cells[(frequency, voltage)] = labels
+    return tables
 
 
 def jaccard(found: Iterable[str], seen: Iterable[str]) -> float:

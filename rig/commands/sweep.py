@@ -10,7 +10,12 @@ import typer
 
 from rig.commands._common import FLAG, Force, console, refuse_existing_outputs
 
-SWEEP_OUTPUTS = ("regime-map.csv", "distribution-*.png", "agreement-table-*.png")
+SWEEP_OUTPUTS = (
+    "regime-map.csv",
+    "distribution-*.png",
+    "agreement-table-*.png",
+    "agreement-reference-*.png",
+)
 DEFAULT_RIGS = [Path(f"configs/rig-{angle}deg.toml") for angle in (25, 45, 90)]
 
 
@@ -50,15 +55,25 @@ def sweep(
         typer.Option(help="Dask scheduler address tcp://host:port (needs the 'distributed' extra)"),
     ] = None,
     out: Annotated[Path, typer.Option(help="output directory")] = Path("sweep-out"),
-    compare: Annotated[bool, typer.Option(
-        metavar=FLAG, help="score the map against the thesis tables")] = False,
+    compare: Annotated[
+        bool,
+        typer.Option(metavar=FLAG, help="score the map against the thesis tables (or --reference)"),
+    ] = False,
+    reference: Annotated[
+        Path | None,
+        typer.Option(
+            help="with --compare: a measured regime-map CSV (or a campaign folder) to score "
+            "against instead of the thesis tables"
+        ),
+    ] = None,
     from_csv: Annotated[
         Path | None, typer.Option(help="draw/score an existing regime-map CSV, simulate nothing")
     ] = None,
     force: Force = False,
 ) -> None:
     """Simulate every cell with several flicks, write regime-map.csv and the distribution
-    diagrams; with --compare print `table=… angle=… score=…` per thesis table."""
+    diagrams; with --compare print `table=… angle=… score=…` per thesis table (or per angle
+    of the --reference map, a campaign's)."""
     from rich.progress import Progress
 
     from rig.analysis.map_figures import agreement_picture, distribution_diagram
@@ -70,10 +85,19 @@ def sweep(
         run_sweep,
         write_map_csv,
     )
-    from rig.analysis.thesis_tables import THESIS_TABLES, score_map
+    from rig.analysis.thesis_tables import THESIS_TABLES, score_map, tables_from_map
     from rig.config.loading import load_toml_config
     from rig.config.rig import load_rig_config
 
+    if reference is not None and not compare:
+        raise ValueError("--reference is what --compare scores against: give --compare too")
+    tables, picture_name = THESIS_TABLES, "agreement-table-{table}.png"
+    if reference is not None:
+        path = reference / "regime-map.csv" if reference.is_dir() else reference
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no regime map to compare with")
+        tables = tables_from_map(read_map_csv(path), path.parent.name or path.stem)
+        picture_name = "agreement-reference-{angle:g}deg.png"
     if from_csv is not None:
         regimes = read_map_csv(from_csv)  # before the check: it may be OUT's own map
         refuse_existing_outputs(out, SWEEP_OUTPUTS[1:], force)
@@ -107,16 +131,17 @@ def sweep(
         per_angle = {(f, v): r for (a, f, v), r in regimes.items() if a == angle}
         distribution_diagram(per_angle, angle, out / f"distribution-{angle:g}deg.png")
     if compare:
-        scores = score_map(regimes)
+        scores = score_map(regimes, tables)
         if not scores:
-            raise ValueError("the map covers none of the thesis tables' cells")
+            which = "the reference map's" if reference else "the thesis tables'"
+            raise ValueError(f"the map covers none of {which} cells")
         for score in scores:
             per_angle = {(f, v): r for (a, f, v), r in regimes.items() if a == score.angle_deg}
             agreement_picture(
                 per_angle,
-                THESIS_TABLES[score.angle_deg],
+                tables[score.angle_deg],
                 score,
-                out / f"agreement-table-{score.table}.png",
+                out / picture_name.format(table=score.table, angle=score.angle_deg),
             )
             typer.echo(
                 f"table={score.table} angle={score.angle_deg:g} "

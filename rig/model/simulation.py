@@ -76,6 +76,16 @@ class Simulation:
         self.state[4] = 0.0
         self._h = min(self._h, 1e-4)
 
+    def set_values(self, model: RigModel) -> None:
+        """Go on with `model`'s parameter values from the current time (a supply turned
+        mid-run); `model` must have the same terms, only values may differ."""
+        if [term.name for term in model.terms] != [term.name for term in self.model.terms]:
+            raise ValueError("set_values takes a model with the same terms, other values")
+        self.model = model
+        self._core = model.core_vector
+        self._p = model.term_vector
+        self._reset_modes()
+
     def kick(self, delta_theta_dot: float) -> None:
         """A flick of the hand: add to θ̇ instantly."""
         self.state[3] += delta_theta_dot

@@ -95,7 +95,7 @@ def _responsive_threads() -> Iterator[None]:
         sys.setswitchinterval(previous)
 
 
-def _thermal_label(config: SessionConfig) -> str:
+def thermal_label(config: SessionConfig) -> str:
     # Twins have no solenoid to overheat: their budget is kept apart from the real rig's
     # (in-process twins, or `rig sim` twins announced by a time scale).
     simulated = config.generator_config.resource == TWIN or config.time_scale is not None
@@ -137,12 +137,15 @@ class SessionRunner:
         marks: IO[str] | None = None,
         stop: threading.Event | None = None,
         on_twins: Callable[[Any], None] | None = None,
+        metadata: dict[str, str] | None = None,
     ) -> None:
         """`config` must have its paths resolved (`load_session_config` does it).
         `config_text` is kept with the recording (default: the config as JSON); `marks` is
         where typed marks come from (default stdin); `stop` lets a caller end the session;
         `on_twins(twins)` is called once the twins run, with their
-        `sim_devices.TwinProcess` (tests inject faults)."""
+        `sim_devices.TwinProcess` (tests inject faults, a campaign sets the supply);
+        `metadata` is added to the recording's (a campaign's run, the supply voltage as set),
+        over the runner's own entries."""
         self.config = config
         self.config_text = config_text or config.model_dump_json(indent=1)
         self.console = console or Console(stderr=True)
@@ -150,11 +153,13 @@ class SessionRunner:
         self.marks = marks
         self._stop = StopControl(stop)
         self._on_twins = on_twins
+        self._extra_metadata = dict(metadata or {})
+        self._recording_ended = False
         self.waveform: SwitchingWaveform = config.waveform.build()
         self.speed = config.speed  # before "twin" addresses are replaced by the twins' ones
         self.monitor = SessionMonitor()
         self.status = SessionStatus(title=config.name, duration_s=config.duration_s)
-        self.budget = ThermalBudget(config.thermal, _thermal_label(config), duty=self.waveform.duty)
+        self.budget = ThermalBudget(config.thermal, thermal_label(config), duty=self.waveform.duty)
         self._guardian: Guardian | None = None
         self._recorder: Recorder | None = None
         self._link: GeneratorLink | None = None
@@ -388,6 +393,14 @@ class SessionRunner:
 
     # -- recording -----------------------------------------------------------------------------
 
+    def record_event(self, kind: str, detail: dict[str, Any] | None = None) -> bool:
+        """An event from outside the runner (a campaign's flick), stamped now; False if the
+        recording has not started (or has ended) and it could not be kept."""
+        if self._recorder is None or self.clock is None or self._recording_ended:
+            return False
+        self._event(self.clock, kind, detail)
+        return True
+
     def _event(
         self,
         clock: SessionClock,
@@ -608,6 +621,7 @@ class SessionRunner:
             for fault in self._stop.faults:
                 recorder.put_event("fault", {"message": fault})
         self._forward_truth(clock)
+        self._recording_ended = True
         recorder.finish(
             {"reason": why, "completed": result.completed, "output_off_confirmed": off_confirmed}
         )
@@ -678,8 +692,11 @@ class SessionRunner:
         }
         metadata.update({f"{name}_identity": text for name, text in identities.items()})
         metadata.update(_supply_metadata(self.config))  # the config as given: "twin" ports
+        if self._twins is not None:  # the supply twin may have been set since the config
+            metadata["supply_voltage_v"] = repr(self._twins.supply.voltage())
         # Taken out of the recorded times; a refit from the stored receive times needs them too.
         metadata.update({delay_key(name): f"{delay:.9g}" for name, delay in delays.items()})
+        metadata.update(self._extra_metadata)
         return metadata
 
     def _attachments(self, config: SessionConfig) -> list[tuple[str, str, bytes]]:
