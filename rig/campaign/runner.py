@@ -12,6 +12,7 @@ out; after a kill, that session's guardian did)."""
 from __future__ import annotations
 
 import contextlib
+import importlib
 import io
 import os
 import shutil
@@ -173,6 +174,8 @@ class CampaignRunner:
         reason, signal_name = "completed", None
         with signals_request_stop(self._stop), self.progress.shown():
             try:
+                # The analysis's imports once, before the first run rather than after it.
+                importlib.import_module("rig.analysis.report")
                 self._settle_leftovers()
                 for record in self.state.runs:
                     if record.status == "done":
@@ -295,6 +298,7 @@ class CampaignRunner:
             supply = self._set_supply(run)
             self._raise_if_stopped()
             started = time.monotonic()
+            record.started_unix = time.time()
             try:
                 result = self._session(record, supply)
             except ThermalBudgetError as error:  # another user of the solenoid heated it
@@ -303,7 +307,12 @@ class CampaignRunner:
                 self.progress.say(f"{run.run_id}: {error}; resting first")
                 continue
             break
-        self._after(record, result, time.monotonic() - started)
+        self._after(record, result)
+        record.wall_s = time.monotonic() - started
+        if record.status == "done":
+            recording = self.config.recording.lead_in_s + self.config.recording.duration_s
+            self._overheads.append(max(0.0, record.wall_s - recording / self.speed))
+        save_state(self.state, self.folder)
 
     def _budget(self) -> ThermalBudget:
         """The solenoid's budget as the sessions left it (read, never written here)."""
@@ -465,9 +474,8 @@ class CampaignRunner:
         self.progress.say(f"[bold magenta]{prompt}[/]")
         runner.record_event("flick_prompt", {"rad_s": run.flick_rad_s, "prompt": prompt})
 
-    def _after(self, record: RunRecord, result: SessionResult, seconds: float) -> None:
+    def _after(self, record: RunRecord, result: SessionResult) -> None:
         run = record.run
-        record.wall_s = seconds
         if result.signal_name is not None:
             # Stopped by Ctrl-C or SIGTERM: the recording is kept as an attempt, run again later.
             if result.path.exists():
@@ -477,8 +485,6 @@ class CampaignRunner:
             raise CampaignStopped(result.stop_reason, result.signal_name)
         if result.completed and not result.faults:
             self._classify(record, result.path)
-            recording = self.config.recording.lead_in_s + self.config.recording.duration_s
-            self._overheads.append(max(0.0, seconds - recording / self.speed))
             self._failures_in_a_row = 0
         else:
             why = "; ".join(result.faults) or result.stop_reason

@@ -30,7 +30,8 @@ class RunRecord:
     result: dict[str, Any] | None = None  # the classification (regime, orbit, rotation)
     attempts: list[dict[str, str]] = field(default_factory=list)  # interrupted or failed ones
     supply: dict[str, Any] | None = None  # the voltage as set, and how
-    wall_s: float | None = None  # host seconds its (last) session took, set-up to file closed
+    started_unix: float | None = None  # when its (last) session began
+    wall_s: float | None = None  # host seconds from then to its classification saved
 
 
 @dataclass
@@ -99,6 +100,7 @@ def load_state(folder: Path) -> CampaignState:
                 result=item["result"],
                 attempts=list(item["attempts"]),
                 supply=item["supply"],
+                started_unix=item["started_unix"],
                 wall_s=item["wall_s"],
             )
             for item in raw["runs"]
