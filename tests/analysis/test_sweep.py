@@ -71,3 +71,32 @@ def test_compare_prints_one_score_per_table(tmp_path: Path) -> None:
     assert float(fields["score"]) == pytest.approx(31.5 / 32, abs=5e-4)
     assert (out / "agreement-table-6.2.png").stat().st_size > 10_000
     assert (out / "distribution-45deg.png").stat().st_size > 10_000
+
+
+def test_compare_against_a_measured_map(tmp_path: Path) -> None:
+    """A campaign's map as the reference: the same score, cell by cell. The measured map has
+    three cells, one left blank (no run classified: not scored); of the two scored the
+    simulated map agrees fully on one and half on the other: (1 + 1/2) / 2."""
+    campaign = tmp_path / "campaign"
+    campaign.mkdir()
+    header = "subtended_angle_deg,frequency_hz,voltage_v,regimes,runs,unclassified,per_flick"
+    (campaign / "regime-map.csv").write_text(
+        f"{header}\n45,3,14,,2,2,5=unclassified:rest;30=unclassified:mixed\n"
+        "45,4,14,RI,2,0,5=RI;30=RI\n45,5,14,OI/TC,2,0,5=OI;30=TC\n"
+    )
+    simulated = tmp_path / "simulated.csv"
+    simulated.write_text(
+        f"{header}\n45,3,14,OI,1,0,5=OI\n45,4,14,RI,1,0,5=RI\n45,5,14,TC,1,0,5=TC\n"
+    )
+    out = tmp_path / "out"
+    arguments = ["sweep", "--from-csv", str(simulated), "--compare", "--out", str(out)]
+    result = CliRunner().invoke(_app(), [*arguments, "--reference", str(campaign)])
+    assert result.exit_code == 0, result.output
+    (line,) = [x for x in result.stdout.splitlines() if x.startswith("table=")]
+    fields = dict(part.split("=") for part in line.split())
+    assert (fields["table"], fields["angle"], fields["cells"]) == ("campaign", "45", "2")
+    assert float(fields["score"]) == pytest.approx(0.75, abs=5e-4)
+    assert (out / "agreement-reference-45deg.png").stat().st_size > 10_000
+    without_compare = [a for a in arguments if a != "--compare"]
+    result = CliRunner().invoke(_app(), [*without_compare, "--reference", str(campaign)])
+    assert result.exit_code == 2 and "give --compare too" in result.output
