@@ -7,7 +7,7 @@ Relative paths are taken from the campaign file's folder."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
@@ -19,10 +19,10 @@ from rig.waveforms import SquareSpec
 class GridConfig(StrictModel):
     """The cells: every frequency × every voltage, each a square wave at that frequency."""
 
-    frequencies_hz: tuple[float, ...] = Field(
+    frequencies_hz: tuple[Annotated[float, Field(gt=0, le=1000)], ...] = Field(
         min_length=1, description="switching frequencies [Hz]"
     )
-    voltages_v: tuple[float, ...] = Field(
+    voltages_v: tuple[Annotated[float, Field(gt=0, le=60)], ...] = Field(
         min_length=1, description="supply amplitudes [V] (set by hand or by the supply)"
     )
     duty: float = Field(0.5, gt=0, lt=1, description="share of each period that is on [1]")

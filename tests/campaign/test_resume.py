@@ -161,6 +161,7 @@ def test_sigkill_midway_then_resume_gives_every_run_once(tmp_path: Path, twins: 
     # The output was off from within 2 s of the kill until the resumed campaign's first run.
     killed_stretch = next(s for s in stretches if s[0] < killed <= s[1])
     assert killed_stretch[1] - killed < 2.0
+    print(f"output off {killed_stretch[1] - killed:.3f} s after SIGKILL")
     assert not [s for s in stretches if killed_stretch[1] < s[0] < resumed_at]
     # Each on-stretch is one run's recording (6 s at 4× is 1.5 s), never two runs' worth.
     for on, off in stretches:
