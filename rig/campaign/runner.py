@@ -153,6 +153,7 @@ class CampaignRunner:
         self.angle_deg = self._angle()
         self.progress = CampaignProgress(f"campaign {config.name}", self.console, live)
         self._stop = StopControl(None)
+        self._session_stop = threading.Event()  # ends the running session from request_stop
         self._answers = answers if answers is not None else sys.stdin
         self._on_session = on_session
         self._variac: VariacSupply | None = None
@@ -196,6 +197,11 @@ class CampaignRunner:
         return CampaignOutcome(
             self.folder, done, len(self.state.runs), failed, map_path, reason, signal_name
         )
+
+    def request_stop(self, reason: str) -> None:
+        """Stop at the next chance (between runs, or the running session cleanly)."""
+        self._stop.request(reason)
+        self._session_stop.set()
 
     def _raise_if_stopped(self) -> None:
         if self._stop.requested:
@@ -419,6 +425,7 @@ class CampaignRunner:
             console=Console(file=log, width=100, force_terminal=False),
             live=False,
             marks=io.StringIO(""),
+            stop=self._session_stop,
             on_twins=on_twins if self.on_twins else None,
             metadata=metadata,
         )
@@ -476,8 +483,9 @@ class CampaignRunner:
 
     def _after(self, record: RunRecord, result: SessionResult) -> None:
         run = record.run
-        if result.signal_name is not None:
-            # Stopped by Ctrl-C or SIGTERM: the recording is kept as an attempt, run again later.
+        if result.signal_name is not None or self._stop.requested:
+            # Stopped by Ctrl-C, SIGTERM or the caller: the recording is kept as an attempt, and
+            # the run is run again later.
             if result.path.exists():
                 self._set_aside(record, result.path, result.stop_reason)
             record.status = "pending"
