@@ -263,6 +263,11 @@ class Plant:
         wait = (phase - values["supply.phase"] - omega * time) % (2 * math.pi)
         return time + wait / omega
 
+    def kicks(self) -> list[tuple[float, float]]:
+        """Every flick applied or scheduled: (plant time, added θ̇ [rad/s]), in time order."""
+        with self._lock:
+            return sorted(self._kicks + self._pending_kicks)
+
     @property
     def supply_voltage(self) -> float:
         """The supply amplitude the plant runs at now [V]."""

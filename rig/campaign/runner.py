@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
+import numpy as np
 from rich.console import Console
 
 from drivers.interfaces import SupplyVoltage
@@ -53,6 +54,7 @@ from rig.session.thermal import (
     ThermalBudgetError,
     ThermalConfig,
 )
+from sim_devices.config import Flick
 
 CONFIG_COPY = "campaign.toml"
 RUNS_FOLDER = "runs"
@@ -387,8 +389,12 @@ class CampaignRunner:
         }
         if self.template.twins is not None:
             twins = self.template.twins_config
-            # The campaign gives the flicks; the twins' scripted ones would be extra.
-            plant = twins.plant.model_copy(update={"flicks": ()})
+            # The run's flick, at exactly that plant time after the output goes on (with 0, at
+            # the forcing's first edge, as the sweep flicks), instead of the twins' own.
+            flick = Flick(
+                after_output_on_s=config.flick.after_output_on_s, dtheta_dot_rad_s=run.flick_rad_s
+            )
+            plant = twins.plant.model_copy(update={"flicks": (flick,)})
             update["twins"] = twins.model_copy(update={"plant": plant})
         return self.template.model_copy(update=update)
 
@@ -463,19 +469,27 @@ class CampaignRunner:
     def _flick(
         self, runner: SessionRunner, run: Run, holder: dict[str, Any], ended: threading.Event
     ) -> None:
-        """Once the output is on (and `after_output_on_s` more): the twins' plant is kicked, or
-        the operator is asked; either way an event in the recording says when."""
+        """On the twins the plant flicks `after_output_on_s` after its drive goes on (its config
+        says so); on the rig the operator is asked then. Either way an event in the recording
+        says when."""
         while not runner.status.output_on:
             if ended.wait(0.005):
                 return
-        if ended.wait(self.config.flick.after_output_on_s / self.speed):
-            return
         twins = holder.get("twins")
         if twins is not None:
-            at = twins.plant.kick(run.flick_rad_s)
+            while not (kicks := twins.plant.kicks()):  # scheduled once the plant's drive is on
+                if ended.wait(0.005):
+                    return
+            at = kicks[0][0]
+            assert runner.clock is not None  # the output is on: the session has its clock
+            at_ns = int(runner.clock.from_monotonic(np.array([twins.clock.monotonic_ns_of(at)]))[0])
             runner.record_event(
-                "flick", {"rad_s": run.flick_rad_s, "applied_by": "twin", "plant_time_s": at}
+                "flick",
+                {"rad_s": run.flick_rad_s, "applied_by": "twin", "plant_time_s": at},
+                time_ns=at_ns,
             )
+            return
+        if ended.wait(self.config.flick.after_output_on_s / self.speed):
             return
         prompt = flick_prompt(run.flick_rad_s)
         self.progress.say(f"[bold magenta]{prompt}[/]")

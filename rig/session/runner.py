@@ -393,12 +393,15 @@ class SessionRunner:
 
     # -- recording -----------------------------------------------------------------------------
 
-    def record_event(self, kind: str, detail: dict[str, Any] | None = None) -> bool:
-        """An event from outside the runner (a campaign's flick), stamped now; False if the
-        recording has not started (or has ended) and it could not be kept."""
+    def record_event(
+        self, kind: str, detail: dict[str, Any] | None = None, time_ns: int | None = None
+    ) -> bool:
+        """An event from outside the runner (a campaign's flick), at `time_ns` on the session
+        clock (default now); False if the recording has not started (or has ended) and it
+        could not be kept."""
         if self._recorder is None or self.clock is None or self._recording_ended:
             return False
-        self._event(self.clock, kind, detail)
+        self._event(self.clock, kind, detail, time_ns)
         return True
 
     def _event(

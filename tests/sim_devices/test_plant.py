@@ -173,6 +173,7 @@ def test_a_flick_after_output_on_and_the_mains_phase_at_switch_on(
     plant = Plant(model, config, PlantClock())
     plant.advance_to(0.1234)
     on = plant.set_drive(waveform, 0.1234)
+    assert plant.kicks() == [(pytest.approx(on + 0.2), 5.0)]  # scheduled at switch-on
     omega = 2 * np.pi * model.values["supply.frequency"]
     assert 0.1234 <= on < 0.1234 + 2 * np.pi / omega
     assert np.cos(omega * on + model.values["supply.phase"] - phase) == pytest.approx(1.0)
