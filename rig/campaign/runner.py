@@ -286,7 +286,7 @@ class CampaignRunner:
         record.attempts.append(
             {
                 "session": self._relative(target),
-                "outcome": f"interrupted; recovered {report.messages} messages",
+                "outcome": f"interrupted; recovered {sum(report.messages.values())} messages",
             }
         )
         self.progress.say(f"{record.run.run_id}: recovered the interrupted recording as {target}")

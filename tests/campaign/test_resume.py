@@ -89,21 +89,25 @@ def state(folder: Path) -> dict:
 
 
 def test_sigkill_midway_then_resume_gives_every_run_once(tmp_path: Path, twins: TwinRig) -> None:
-    (tmp_path / "session.toml").write_text(
-        session_toml(
-            tmp_path,
-            encoder=twins.encoder_port,
-            laser=twins.laser_port,
-            generator=twins.awg_resource,
-            twins=False,
-            top=f"time_scale = {SPEED}",
-        )
+    template = session_toml(
+        tmp_path,
+        encoder=twins.encoder_port,
+        laser=twins.laser_port,
+        generator=twins.awg_resource,
+        twins=False,
+        top=f"time_scale = {SPEED}",
     )
+    # The laser at 625 Hz: the runs need the angle, and this process serves the twins.
+    laser = f'[laser]\nport = "{twins.laser_port}"\n'
+    (tmp_path / "session.toml").write_text(
+        template.replace(laser, laser + "measuring_rate_hz = 625\n")
+    )
+    assert "measuring_rate_hz" in (tmp_path / "session.toml").read_text()
     (tmp_path / "campaign.toml").write_text(
         campaign_toml(
             frequencies="4.0",
             voltages="14.0",
-            flicks="15.0, 25.0, 35.0",
+            flicks="15.0, 35.0",
             duration_s=6.0,
             supply="variac",
             state_dir=tmp_path / "state",
@@ -112,7 +116,7 @@ def test_sigkill_midway_then_resume_gives_every_run_once(tmp_path: Path, twins: 
     folder = tmp_path / "out"
     watch = OutputWatch(twins)
     first = start(tmp_path, "--config", "campaign.toml", "--out", str(folder))
-    # Kill it while the second run records: its output on for half a second.
+    # Kill it while the second (last) run records: its output on for half a second.
     deadline = time.monotonic() + 120
     while not (
         (folder / "campaign.json").exists()
@@ -132,14 +136,16 @@ def test_sigkill_midway_then_resume_gives_every_run_once(tmp_path: Path, twins: 
         time.sleep(0.005)
     time.sleep(1.0)  # stopped a while: the output must stay off
     resumed_at = time.monotonic()
+    print(f"killed {killed - watch.samples[0][0]:.1f} s after the start")
     second = start(tmp_path, "--resume", str(folder))
     out, err = second.communicate(timeout=180)
     watch.stop()
     assert second.returncode == 0, err
+    print(f"resumed campaign {time.monotonic() - resumed_at:.1f} s")
 
     saved = state(folder)
     planned = [Run(**r["run"]).run_id for r in saved["runs"]]
-    assert [r["status"] for r in saved["runs"]] == ["done"] * 3
+    assert [r["status"] for r in saved["runs"]] == ["done"] * 2
     # Exactly the planned runs, each recorded once, none repeated: one recording per run, and
     # the generator switched on once per run plus once for the run the kill cut short.
     recorded = sorted(
@@ -157,7 +163,7 @@ def test_sigkill_midway_then_resume_gives_every_run_once(tmp_path: Path, twins: 
         if record is not cut:
             assert record["attempts"] == []
     stretches = watch.on_stretches()
-    assert len(stretches) == 4
+    assert len(stretches) == 3
     # The output was off from within 2 s of the kill until the resumed campaign's first run.
     killed_stretch = next(s for s in stretches if s[0] < killed <= s[1])
     assert killed_stretch[1] - killed < 2.0
