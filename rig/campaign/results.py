@@ -13,6 +13,7 @@ from rig.campaign.state import CampaignState
 
 MAP_NAME = "regime-map.csv"
 RUNS_NAME = "runs.csv"
+RESULT_NAMES = (MAP_NAME, RUNS_NAME)  # beside the distribution diagrams
 RUN_COLUMNS = (
     "run",
     "frequency_hz",

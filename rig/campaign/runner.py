@@ -33,7 +33,7 @@ from rig.campaign.config import CampaignConfig, load_campaign_config, resolve
 from rig.campaign.operator import OperatorGone, VariacSupply, flick_prompt
 from rig.campaign.plan import Run, plan_runs, run_on_time_s, schedule, time_left_s
 from rig.campaign.progress import CampaignProgress
-from rig.campaign.results import write_results
+from rig.campaign.results import RESULT_NAMES, write_results
 from rig.campaign.state import (
     STATE_NAME,
     CampaignState,
@@ -58,6 +58,7 @@ from sim_devices.config import Flick
 
 CONFIG_COPY = "campaign.toml"
 RUNS_FOLDER = "runs"
+REPLACED_FOLDER = "replaced"  # an earlier campaign, kept until --force's new one completes
 POLL_S = 0.1
 FIRST_OVERHEAD_GUESS_S = 5.0  # per run beyond its recording, until one has been measured [s]
 FAILURES_IN_A_ROW = 2  # the campaign stops after this many runs in a row failed
@@ -84,17 +85,25 @@ class CampaignOutcome:
 
 def start_campaign(config_path: Path, folder: Path, force: bool = False) -> CampaignState:
     """A new campaign in `folder`: the config copied there, every run pending. Refuses a
-    folder that holds a campaign unless `force` (which removes that campaign's files)."""
+    folder that holds a campaign unless `force`: that campaign's files are then moved into
+    `folder/replaced/`, removed once the new campaign has done every run."""
     config = load_campaign_config(config_path)
     _check_template(config)
     if state_path(folder).exists():
         if not force:
             raise FileExistsError(
-                f"{folder} holds a campaign; continue it with --resume {folder}, or start "
-                "afresh with --force (its recordings are deleted)"
+                f"{folder} holds a campaign ({STATE_NAME}); continue it with --resume {folder}, "
+                "or start "
+                "afresh with --force (it is replaced once the new one has done every run)"
             )
-        shutil.rmtree(folder / RUNS_FOLDER, ignore_errors=True)
-        state_path(folder).unlink()
+        replaced = folder / REPLACED_FOLDER
+        shutil.rmtree(replaced, ignore_errors=True)
+        replaced.mkdir()
+        for name in (STATE_NAME, CONFIG_COPY, RUNS_FOLDER, *RESULT_NAMES):
+            if (folder / name).exists():
+                (folder / name).rename(replaced / name)
+        for figure in folder.glob("distribution-*.png"):
+            figure.rename(replaced / figure.name)
     folder.mkdir(parents=True, exist_ok=True)
     (folder / RUNS_FOLDER).mkdir(exist_ok=True)
     shutil.copyfile(config_path, folder / CONFIG_COPY)
@@ -195,6 +204,8 @@ class CampaignRunner:
         map_path = write_results(self.state, self.angle_deg, self.folder, figures=True)
         failed = [r.run.run_id for r in self.state.runs if r.status == "failed"]
         done = len(self.state.done)
+        if done == len(self.state.runs):
+            shutil.rmtree(self.folder / REPLACED_FOLDER, ignore_errors=True)
         self.progress.update(now=reason, runs_done=done)
         return CampaignOutcome(
             self.folder, done, len(self.state.runs), failed, map_path, reason, signal_name

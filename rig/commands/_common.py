@@ -16,6 +16,10 @@ from rich.markup import escape
 console = Console(stderr=True)
 
 EXIT_BAD_INPUT = 2
+# The commands that drive the rig (`rig run`, `rig campaign`): refused before anything was
+# done (2, as bad input), or stopped by a signal (128 + N, the data kept).
+EXIT_REFUSED = EXIT_BAD_INPUT
+EXIT_BY_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
 
 # A flag takes no value: an empty metavar keeps the help from showing one (`<bool>`).
 FLAG = ""

@@ -10,13 +10,19 @@ from typing import Annotated
 
 import typer
 
-from rig.commands._common import console, user_errors
+from rig.commands._common import (
+    EXIT_BY_SIGNAL,
+    EXIT_REFUSED,
+    FLAG,
+    Force,
+    describe_error,
+    fail,
+    say,
+)
 
-# Exit codes as `rig run`'s: 0 every run done; 1 some runs failed (run --resume to retry
-# them); 2 refused (config, an existing campaign, a busy solenoid); 128+N stopped by signal N.
+# Exit codes as `rig run`'s: 0 every run done; 1 some runs failed (--resume retries them);
+# 2 refused (config, an existing campaign, a busy solenoid); 128+N stopped by signal N.
 EXIT_FAILED = 1
-EXIT_REFUSED = 2
-EXIT_BY_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
 
 
 def register(app: typer.Typer) -> None:
@@ -31,47 +37,46 @@ def campaign(
     resume: Annotated[
         Path | None, typer.Option(help="go on with the campaign in this folder")
     ] = None,
-    force: Annotated[
-        bool, typer.Option(help="start afresh in a folder that holds a campaign (deletes it)")
-    ] = False,
+    force: Force = False,
     live: Annotated[
         bool | None,
-        typer.Option("--live/--no-live", help="live progress (default: on a terminal only)"),
+        typer.Option(
+            "--live/--no-live", metavar=FLAG, help="live progress (default: on a terminal only)"
+        ),
     ] = None,
 ) -> None:
     """Run every cell of the grid on the rig or the twins, classify each run and write the
     measured regime map and its distribution diagram; Ctrl-C stops between or within runs
-    (the output goes off) and --resume goes on."""
-    with user_errors():
-        from rig.campaign.runner import CampaignRunner, load_campaign, start_campaign
-        from rig.session.thermal import SessionLockedError
+    (the output goes off) and --resume goes on. With --force a folder holding a campaign is
+    started afresh (its recordings deleted)."""
+    from rig.campaign.runner import CampaignRunner, load_campaign, start_campaign
+    from rig.session.thermal import SessionLockedError
 
-        if resume is not None:
-            if config is not None or out is not None:
-                raise ValueError("--resume DIR takes no --config or --out (the folder has both)")
-            chosen, state = load_campaign(resume)
-            folder = resume
-        else:
-            if config is None or out is None:
-                raise ValueError("give --config C.toml --out DIR, or --resume DIR")
-            start_campaign(config, out, force)
-            chosen, state = load_campaign(out)
-            folder = out
-        runner = CampaignRunner(chosen, state, folder, live=live)
+    if resume is not None:
+        if config is not None or out is not None:
+            raise ValueError("--resume DIR takes no --config or --out (the folder has both)")
+        folder = resume
+    else:
+        if config is None or out is None:
+            raise ValueError("give --config C.toml --out DIR, or --resume DIR")
+        start_campaign(config, out, force)
+        folder = out
+    chosen, state = load_campaign(folder)
+    runner = CampaignRunner(chosen, state, folder, live=live)
     try:
         outcome = runner.run()
     except SessionLockedError as error:
-        console.print(f"[bold red]refused:[/] {error}")
-        raise typer.Exit(EXIT_REFUSED) from error
+        fail(describe_error(error), EXIT_REFUSED, "refused")
     style = "green" if outcome.done == outcome.total else "yellow"
-    console.print(
-        f"[{style}]{outcome.stop_reason}[/]: {outcome.done}/{outcome.total} runs done; "
-        f"map {outcome.map_path}"
+    say(
+        f"{outcome.done}/{outcome.total} runs done; map {outcome.map_path}",
+        style,
+        outcome.stop_reason,
     )
     for run_id in outcome.failed:
-        console.print(f"  [bold red]failed:[/] {run_id} (see {folder}/runs/{run_id}.log)")
+        say(f"{run_id} (see {folder}/runs/{run_id}.log)", "bold red", "  failed")
     if outcome.signal_name is not None:
-        console.print(f"  continue with: rig campaign --resume {folder}")
+        say(f"  continue with: rig campaign --resume {folder}")
         raise typer.Exit(EXIT_BY_SIGNAL.get(outcome.signal_name, EXIT_FAILED))
     if outcome.failed or outcome.done < outcome.total:
         raise typer.Exit(EXIT_FAILED)

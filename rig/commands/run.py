@@ -9,7 +9,14 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from rig.commands._common import FLAG, describe_error, fail, say
+from rig.commands._common import (
+    EXIT_BY_SIGNAL,
+    EXIT_REFUSED,
+    FLAG,
+    describe_error,
+    fail,
+    say,
+)
 
 if TYPE_CHECKING:
     from rig.session.runner import SessionResult
@@ -18,8 +25,6 @@ if TYPE_CHECKING:
 # refused (config, thermal budget, busy solenoid, a waveform the generator cannot hold, an
 # existing output file); 128+N stopped by signal N (data kept).
 EXIT_FAULT = 1
-EXIT_REFUSED = 2
-EXIT_BY_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
 
 
 def register(app: typer.Typer) -> None:

@@ -90,7 +90,7 @@ def test_compare_against_a_measured_map(tmp_path: Path) -> None:
     )
     out = tmp_path / "out"
     arguments = ["sweep", "--from-csv", str(simulated), "--compare", "--out", str(out)]
-    result = CliRunner().invoke(_app(), [*arguments, "--reference", str(campaign)])
+    result = CliRunner().invoke(app, [*arguments, "--reference", str(campaign)])
     assert result.exit_code == 0, result.output
     (line,) = [x for x in result.stdout.splitlines() if x.startswith("table=")]
     fields = dict(part.split("=") for part in line.split())
@@ -98,5 +98,5 @@ def test_compare_against_a_measured_map(tmp_path: Path) -> None:
     assert float(fields["score"]) == pytest.approx(0.75, abs=5e-4)
     assert (out / "agreement-reference-45deg.png").stat().st_size > 10_000
     without_compare = [a for a in arguments if a != "--compare"]
-    result = CliRunner().invoke(_app(), [*without_compare, "--reference", str(campaign)])
+    result = CliRunner().invoke(app, [*without_compare, "--reference", str(campaign)])
     assert result.exit_code == 2 and "give --compare too" in result.output

@@ -53,6 +53,13 @@ def _session_config(path: Path) -> None:
     path.write_text(text, encoding="utf-8")
 
 
+def _campaign_config(path: Path) -> None:
+    """The twin campaign's config with its session template made absolute."""
+    name = "session-twin-campaign.toml"
+    text = (CONFIGS / "campaign-twin.toml").read_text(encoding="utf-8")
+    path.write_text(text.replace(f'"{name}"', f'"{CONFIGS / name}"'), encoding="utf-8")
+
+
 def _inside(name: str) -> Callable[[Path], Path]:
     return lambda out: out / name
 
@@ -92,6 +99,8 @@ COMMANDS = [
             _session_config, _itself),
     Command("sim", lambda s, o: ["sim", "--config", str(s), "--endpoints", str(o),
                                  "--duration", "0"], _text("seed = 1\n"), _itself),
+    Command("campaign", lambda s, o: ["campaign", "--config", str(s), "--out", str(o),
+                                      "--no-live"], _campaign_config, _inside("campaign.json")),
 ]
 
 
@@ -110,7 +119,7 @@ def _truncated(command: Command, path: Path) -> None:
 def _input_name(command: Command) -> str:
     if command.name.startswith(("info", "analyze", "export", "replay", "identify")):
         return "input.mcap"
-    if command.name in ("simulate", "sweep", "run", "sim"):
+    if command.name in ("simulate", "sweep", "run", "sim", "campaign"):
         return "input.toml"
     return {"import-csv": "input.csv"}.get(command.name, "input.txt")
 
