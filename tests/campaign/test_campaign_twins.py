@@ -38,7 +38,7 @@ def test_campaign_on_twins_completes_with_a_rest(tmp_path: Path) -> None:
         voltages="14.0, 18.0",
         flicks="35.0",
         max_on_s=4.0,
-        rest_s=3.0,
+        rest_s=6.0,  # longer than a loaded host takes between two runs anyway
     )
     folder = tmp_path / "out"
     start_campaign(config_path, folder)
@@ -56,7 +56,7 @@ def test_campaign_on_twins_completes_with_a_rest(tmp_path: Path) -> None:
     # The rest was kept: the output stayed off rest_s (host seconds) between the two runs.
     first, second = (read_session(folder / r["session"]) for r in saved["runs"])
     off = host_time_s(first, "output_off")
-    assert host_time_s(second, "output_on") - off >= 3.0
+    assert host_time_s(second, "output_on") - off >= 6.0
 
     for record, volts in zip(saved["runs"], (14.0, 18.0), strict=True):
         data = read_session(folder / record["session"])
