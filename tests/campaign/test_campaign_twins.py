@@ -1,7 +1,8 @@
-"""A campaign on in-process twins, end to end: every run recorded and classified, a rest where
-the thermal budget runs out, the flick given through the twins' plant after output-on, the
-supply twin set per voltage (the recording's supply voltage, and the plant really driven at
-it), and a map that reads back as `rig sweep`'s does."""
+"""A campaign on the twins (a process of their own for each run's session), end to end: every
+run recorded and classified, the thermal budget's rest kept between runs, the flick given
+through the twins' plant at output-on, the supply twin set per voltage (the recording's supply
+voltage, and the plant really driven at it), and a map that reads back as `rig sweep`'s
+does."""
 
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ def host_time_s(data: SessionData, kind: str) -> float:
     return data.start_time_ns * 1e-9 + event.time / SPEED
 
 
-def test_campaign_on_twins_completes_with_a_rest(tmp_path: Path) -> None:
+def test_campaign_on_twins_completes_with_the_budgets_rest(tmp_path: Path) -> None:
     # 2 runs of 8 s at 5× are 1.6 s of output-on each (+1 s margin): a 4 s budget allows one
     # run, then the solenoid must rest.
     config_path = write_twin_campaign(
@@ -51,9 +52,12 @@ def test_campaign_on_twins_completes_with_a_rest(tmp_path: Path) -> None:
 
     saved = json.loads((folder / "campaign.json").read_text())
     assert [r["status"] for r in saved["runs"]] == ["done", "done"]
-    assert len(saved["rests"]) == 1 and saved["rests"][0]["seconds"] > 0
-    assert "resting" in output.getvalue()
-    # The rest was kept: the output stayed off rest_s (host seconds) between the two runs.
+    # The budget's rest was kept: the output stayed off rest_s (host seconds) between the two
+    # runs, by a rest the campaign waited out or, on a host slow enough, by the time the first
+    # run took to end and be classified (the schedule's rests: test_plan.py).
+    for rest in saved["rests"]:
+        assert 0 < rest["seconds"] <= 6.0
+    assert bool(saved["rests"]) == ("resting" in output.getvalue())
     first, second = (read_session(folder / r["session"]) for r in saved["runs"])
     off = host_time_s(first, "output_off")
     assert host_time_s(second, "output_on") - off >= 6.0
