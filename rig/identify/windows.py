@@ -42,6 +42,8 @@ HELD_NOISE_SPAN = 7.0
 # came in from outside.
 SWING_GROWTH = 0.03
 SWING_GROWTH_FLOORS = 6.0
+# A start still for less than this is a record that begins at a turning point, not held.
+HELD_MIN_S = 0.1
 # A start held this close to the rest (as a fraction of the first swing's amplitude) is the
 # pendulum hanging before a hand lifts it; farther, it was held at the release angle.
 AT_REST_FRACTION = 0.25
@@ -125,7 +127,8 @@ def _free_start(signal: Signal, run: int) -> tuple[float, Stretch | None]:
                signal.resolution + HELD_NOISE_SPAN * signal.reading_noise)
     start = float(np.median(signal.value[:MIN_SAMPLES]))
     away = np.flatnonzero(np.abs(signal.value - start) > band)
-    if len(away) == 0 or away[0] < MIN_SAMPLES:
+    if (len(away) == 0 or away[0] < MIN_SAMPLES
+            or signal.time[away[0]] - signal.time[0] < HELD_MIN_S):
         return float(signal.time[0]), None
     release = float(signal.time[away[0] - 1])
     times, values = turning_points(signal_within(signal, release, float(signal.time[-1])))
@@ -329,6 +332,12 @@ def assign_holdout(windows: list[Window], runs: int, mode: str, every: int) -> s
         suffix = {1: "st", 2: "nd", 3: "rd"}.get(every % 10 if every % 100 not in (11, 12, 13)
                                                  else 0, "th")
         description = f"every {every}{suffix} window of each session (interleaved)"
+        if sum(w.heldout for w in windows) < 2:
+            # Many short runs, each too short to hold a window out: count across them.
+            for k, w in enumerate(windows):
+                w.heldout = k % every == every - 1
+            description = (f"every {every}{suffix} window counted across the sessions "
+                           "(interleaved; each is too short to hold one out)")
     fit = sum(not w.heldout for w in windows)
     held = len(windows) - fit
     if fit < 2 or held < 2:

@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from rig.identify.measured import Run, Signal
-from rig.identify.windows import plan_windows
+from rig.identify.windows import assign_holdout, make_windows, plan_windows
 
 RATE, LSB = 500.0, 2 * math.pi / 4000
 OMEGA, DECAY = 2 * math.pi * 1.1, 0.15
@@ -66,3 +66,18 @@ def test_a_start_held_at_the_release_angle_is_fitted_from_the_release() -> None:
     # The release is found to within the time the swing takes to leave the stillness band.
     assert release - 0.01 <= held.t1 <= release + 0.05
     assert plan.stretches[0].t0 == held.t1
+
+
+def test_many_short_runs_hold_windows_out_across_them() -> None:
+    runs = []
+    for k in range(8):
+        time = np.arange(0, 1.6, 1 / RATE)
+        runs.append(_run(time, _swing(time, 0.0, 0.5 + 0.05 * k)))
+    plan = plan_windows(runs, 1.0, False, True, 9)
+    windows = make_windows(runs, plan.length, False, plan)
+    description = assign_holdout(windows, len(runs), "auto", 3)
+    assert "across the sessions" in description
+    assert not plan.left_out  # each run starts at a turning point: none was held
+    held = [w for w in windows if w.heldout]
+    assert len(held) >= 2 and len({w.run for w in held}) >= 2
+    assert len(windows) - len(held) >= 2 * len(held)
