@@ -6,7 +6,7 @@ from __future__ import annotations
 import itertools
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
@@ -118,8 +118,8 @@ def csv(
         help="rad, deg or counts:N (an encoder's counts, N per revolution)")] = "rad",
     displacement_col: Annotated[str | None, typer.Option(
         help="the displacement column, by header name or by number from 1")] = None,
-    displacement_unit: Annotated[str, typer.Option(help="m or mm")] = "m",
-    time_unit: Annotated[str, typer.Option(help="s, ms or us")] = "s",
+    displacement_unit: Annotated[Literal["m", "mm"], typer.Option(help="m or mm")] = "m",
+    time_unit: Annotated[Literal["s", "ms", "us"], typer.Option(help="s, ms or us")] = "s",
     sample_rate: Annotated[float | None, typer.Option(
         help="no time column: the samples are evenly spaced at this rate [Hz]")] = None,
     skip_rows: Annotated[int, typer.Option(
