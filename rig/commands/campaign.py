@@ -48,7 +48,7 @@ def campaign(
     """Run every cell of the grid on the rig or the twins, classify each run and write the
     measured regime map and its distribution diagram; Ctrl-C stops between or within runs
     (the output goes off) and --resume goes on. With --force a folder holding a campaign is
-    started afresh (its recordings deleted)."""
+    started afresh (the earlier one kept in DIR/replaced/ until the new one is complete)."""
     from rig.campaign.runner import CampaignRunner, load_campaign, start_campaign
     from rig.session.thermal import SessionLockedError
 

@@ -8,6 +8,7 @@ import io
 from pathlib import Path
 
 import numpy as np
+import pytest
 from rich.console import Console
 
 from rig.campaign.runner import CampaignRunner, load_campaign, start_campaign
@@ -56,3 +57,24 @@ def test_finished_but_unmarked_runs_are_kept_and_short_ones_set_aside(tmp_path: 
     assert (folder / short.attempts[0]["session"]).is_file()
     assert not (folder / f"runs/{short.run.run_id}.mcap").exists()  # free for its rerun
     assert "RI" in (folder / "regime-map.csv").read_text()
+
+
+def test_force_keeps_the_earlier_campaign_until_the_new_one_is_complete(tmp_path: Path) -> None:
+    config_path = write_twin_campaign(tmp_path, 5.0, frequencies="4.0", flicks="35.0")
+    folder = tmp_path / "out"
+    start_campaign(config_path, folder)
+    (folder / "runs" / "earlier.mcap").write_text("an earlier campaign's recording\n")
+    with pytest.raises(FileExistsError, match="--resume"):
+        start_campaign(config_path, folder)
+    start_campaign(config_path, folder, force=True)
+    kept = folder / "replaced" / "runs" / "earlier.mcap"
+    assert kept.read_text() == "an earlier campaign's recording\n"
+    assert not (folder / "runs" / "earlier.mcap").exists()
+    config, state = load_campaign(folder)
+    (record,) = state.runs
+    record.status, record.session = "running", f"runs/{record.run.run_id}.mcap"
+    _rotating_recording(folder / record.session, completed=True)
+    save_state(state, folder)
+    runner = CampaignRunner(config, state, folder, console=Console(file=io.StringIO()), live=False)
+    assert runner.run().done == 1  # complete (the leftover kept): the earlier one goes now
+    assert not (folder / "replaced").exists()
