@@ -42,6 +42,9 @@ class AngleBatch:
     sequence: np.ndarray  # int64 sample sequence (line number in the stream for the legacy sketch)
     counts_per_rev: int
     dropped: int  # samples known lost since the previous batch (sequence gaps, bad lines)
+    # int64, bytes between the previous sample and this one that were no sample of the board's
+    # (garbage, broken frames beyond the lost samples' own length); 0 on a clean line
+    junk_bytes: np.ndarray
 
 
 @dataclass
@@ -54,9 +57,15 @@ class DisplacementBatch:
     digits: np.ndarray  # int64 raw values
     displacement_mm: np.ndarray  # float64 from the start of the measuring range, NaN if flagged
     flags: np.ndarray  # int64, 0 good, else an error code 16369..16383 or a FLAG_* of ild1700
-    sample_index: np.ndarray  # int64, the value's place in the sensor's output (lost ones count)
+    # int64, the value's place in the sensor's output as far as the bytes tell: a stretch of
+    # bytes that are no value takes no place, so the next value is marked `resync`
+    sample_index: np.ndarray
     sample_period_s: float  # nominal output period, so device time ≈ sample_index · period
-    dropped: int  # values known lost or broken since the previous batch
+    dropped: int  # values known lost since the previous batch
+    # bool, the bytes cannot tell how many values were lost just before this one (it follows
+    # bytes that were no value, or the port was reopened): the receive times must (rig.sync)
+    resync: np.ndarray
+    junk_bytes: np.ndarray  # int64, bytes before this value (since the previous) that were none
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ import numpy as np
 from drivers.encoder.angle import AngleUnwrapper
 from drivers.encoder.config import EncoderConfig, EncoderProtocolName
 from drivers.encoder.legacy import LegacyLineDecoder
-from drivers.encoder.rigenc import RigEncDecoder
+from drivers.encoder.rigenc import FRAME_LENGTH, RigEncDecoder
 from drivers.encoder.samples import EncoderSamples
 from drivers.interfaces import AngleBatch, InstrumentError, InstrumentTimeout
 from drivers.read_log import ReadLog
@@ -42,6 +42,36 @@ def make_decoder(protocol: EncoderProtocolName, config: EncoderConfig) -> Decode
     )
 
 
+class _JunkCounter:
+    """Bytes between consecutive samples beyond what the samples between them took (their own
+    and the lost ones'): noise that is no part of the board's stream. A `rigenc-v1` frame is
+    14 bytes; a sketch line's length is taken from the last two lines that followed each other
+    (it changes by a digit now and then, so the legacy figure is an estimate)."""
+
+    def __init__(self, sample_bytes: int | None = None) -> None:
+        self._fixed = sample_bytes
+        self._sample_bytes = sample_bytes or 0
+        self._last: tuple[int, int] | None = None  # (stream end, sequence) of the last sample
+
+    def between(self, ends: np.ndarray, sequence: np.ndarray) -> np.ndarray:
+        if not len(ends):
+            return np.zeros(0, dtype=np.int64)
+        if self._last is None:
+            self._last = (int(ends[0]), int(sequence[0]))
+        gap = np.diff(np.concatenate([[self._last[0]], ends]))
+        slots = np.diff(np.concatenate([[self._last[1]], sequence]))
+        self._last = (int(ends[-1]), int(sequence[-1]))
+        if self._fixed is not None:
+            size = np.full(len(gap), self._fixed)
+        else:  # the last gap of one line before each sample (forward-filled)
+            clean = slots == 1
+            last_clean = np.maximum.accumulate(np.where(clean, np.arange(len(gap)), -1))
+            size = np.where(last_clean >= 0, gap[np.maximum(last_clean, 0)], self._sample_bytes)
+            if clean.any():
+                self._sample_bytes = int(gap[np.flatnonzero(clean)[-1]])
+        return np.maximum(gap - slots * size, 0).astype(np.int64)
+
+
 def _concatenate(parts: list[EncoderSamples]) -> EncoderSamples:
     return EncoderSamples(
         stream_end=np.concatenate([p.stream_end for p in parts]),
@@ -69,6 +99,7 @@ class EncoderBoard:
         self._unwrapper: AngleUnwrapper | None = None
         self._held: list[EncoderSamples] = []
         self._last_byte_s = 0.0
+        self._junk = _JunkCounter()
 
     # -- connection -------------------------------------------------------------------------
 
@@ -87,6 +118,7 @@ class EncoderBoard:
             if held is not None:
                 self._link, self._protocol, self._decoder = link, protocol, decoder
                 self._reads, self._held = reads, held
+                self._junk = _JunkCounter(FRAME_LENGTH if protocol == "rigenc-v1" else None)
                 self._unwrapper = AngleUnwrapper(
                     decoder.counts_per_rev, config.zero_count_12bit, config.direction
                 )
@@ -174,4 +206,5 @@ class EncoderBoard:
             sequence=samples.sequence,
             counts_per_rev=self._decoder.counts_per_rev,
             dropped=samples.dropped,
+            junk_bytes=self._junk.between(samples.stream_end, samples.sequence),
         )

@@ -53,6 +53,14 @@ class ILD1700Config(StrictModel):
     stall_timeout_s: float = Field(
         1.0, gt=0, description="silence while streaming after which read() raises [s]"
     )
+    max_step_digits: int = Field(
+        400,
+        ge=0,
+        le=16383,
+        description="largest change between two values the target can make at the output"
+        " rate; a value that jumps further from both neighbours is junk, not a measurement"
+        " (400 digits: 0.5 mm of a 20 mm range in 0.4 ms, 1.2 m/s); 0: no check [digits]",
+    )
     smr_first_valid: int = Field(
         161,
         ge=0,

@@ -161,7 +161,7 @@ class ILD1700:
             self.command("LASER_ON")
         # The output is off and drained, so the stream will start on a value's first byte.
         self._decoder = (
-            BinaryValueDecoder()
+            BinaryValueDecoder(config.max_step_digits)
             if config.output == "binary"
             else AsciiValueDecoder(starts_on_record=True)
         )
@@ -199,20 +199,20 @@ class ILD1700:
 
     def _batch(self, parts: list[LaserValues]) -> DisplacementBatch:
         config = self.config
-        digits = np.concatenate([p.digits for p in parts]) if parts else np.zeros(0, np.int64)
-        suspect = np.concatenate([p.suspect for p in parts]) if parts else np.zeros(0, bool)
-        ends = np.concatenate([p.stream_end for p in parts]) if parts else np.zeros(0, np.int64)
-        index = np.concatenate([p.sample_index for p in parts]) if parts else np.zeros(0, np.int64)
-        flags = flags_of(digits, suspect, config.smr_first_valid, config.emr_last_valid)
+        values = LaserValues.joined(parts)
+        digits = values.digits
+        flags = flags_of(digits, values.suspect, config.smr_first_valid, config.emr_last_valid)
         millimetres = np.where(flags == 0, digits_to_mm(digits, config.measuring_range_mm), np.nan)
-        host_time_ns, byte_offset = self._reads.tag(ends)
+        host_time_ns, byte_offset = self._reads.tag(values.stream_end)
         return DisplacementBatch(
             host_time_ns=host_time_ns,
             byte_offset=byte_offset,
             digits=digits,
             displacement_mm=millimetres,
             flags=flags,
-            sample_index=index,
+            sample_index=values.sample_index,
             sample_period_s=config.output_period_s,
-            dropped=sum(p.dropped for p in parts),
+            dropped=0,  # the bytes never tell how many were lost: `resync` marks where
+            resync=values.resync,
+            junk_bytes=values.junk_bytes,
         )

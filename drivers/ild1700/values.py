@@ -5,11 +5,15 @@ Binary (default): two bytes per value, H first, told apart by bit 7: `H = 1 D13.
 ASCII (ASCII_OUTPUT 1): five characters right-justified with spaces, then CR: " 2099\\r".
 
 Neither format has a check. The decoders resynchronise on the flag bit (binary) or the CR
-(ASCII) and count what they cannot pair up. A value next to a byte that could not be paired
-(binary) or next to a malformed record (ASCII) is handed out as SUSPECT, not as good: that is
-where a dropped or inserted byte leaves a value made of two halves. What they cannot catch,
-said plainly: a flipped data bit, a lost chunk of even length that starts on an L byte
-(H of one value + L of a later one), or garbage that happens to be well formed.
+(ASCII); bytes that are no value (orphans, malformed records, and in binary well-formed pairs
+that are no part of a steady run: an isolated jump the sensor cannot make at its rate) are
+junk and take no place in the value sequence. Noise inserts bytes as well as replacing them,
+so how many of the sensor's values a stretch of junk replaced is not in the bytes: the value
+after it is marked `resync`, and the receive times settle it (rig.sync.SlotResync). A value
+next to junk is handed out as SUSPECT, not as good: that is where a dropped or inserted byte
+leaves a value made of two halves. What they cannot catch, said plainly: a flipped low data
+bit (a value still in step), a lost chunk of even length that starts on an L byte (H of one
+value + L of a later one) and keeps the run steady, or noise that happens to continue a run.
 
 Digits to millimetres: x = (digits · 1.02/16368 − 0.01) · MR, from the start of the measuring
 range; 161 is its start (SMR) and 16207 its end (EMR). Values 0..160 and 16208..16368 are the
@@ -87,68 +91,122 @@ class LaserValues:
 
     stream_end: np.ndarray  # int64, index of each value's last byte from the first byte fed
     digits: np.ndarray  # int64
-    suspect: np.ndarray  # bool, next to a broken value
-    sample_index: np.ndarray  # int64, place in the output sequence, broken values counted
-    dropped: int  # broken values (unpaired bytes or malformed records) in these bytes
+    suspect: np.ndarray  # bool, next to bytes that were no value: maybe made of two halves
+    sample_index: np.ndarray  # int64, count of values handed out before (junk takes no place)
+    resync: np.ndarray  # bool, follows bytes that were no value: how many were lost is unknown
+    junk_bytes: np.ndarray  # int64, bytes between the previous value handed out and this one
 
     @classmethod
     def empty(cls) -> LaserValues:
         none = np.zeros(0, dtype=np.int64)
-        return cls(none, none.copy(), np.zeros(0, dtype=bool), none.copy(), 0)
+        no = np.zeros(0, dtype=bool)
+        return cls(none, none.copy(), no, none.copy(), no.copy(), none.copy())
+
+    @classmethod
+    def joined(cls, parts: list[LaserValues]) -> LaserValues:
+        """Consecutive pieces as one."""
+        if not parts:
+            return cls.empty()
+        arrays = {
+            name: np.concatenate([getattr(p, name) for p in parts])
+            for name in ("stream_end", "digits", "suspect", "sample_index", "resync", "junk_bytes")
+        }
+        return cls(**arrays)
 
     def __len__(self) -> int:
         return len(self.digits)
 
 
-def _sample_indices(first: int, values_at: np.ndarray, broken_at: np.ndarray) -> np.ndarray:
-    """Slots of the values at stream positions `values_at` when every value and every broken
-    one (at `broken_at`, sorted) takes one slot, numbered from `first`."""
-    return first + np.arange(len(values_at)) + np.searchsorted(broken_at, values_at)
+class _Sequence:
+    """What the two decoders share: numbering the values handed out and measuring the bytes
+    between them (a value's own bytes are `record` long)."""
+
+    def __init__(self, record: int) -> None:
+        self._record = record
+        self._next_index = 0
+        self._last_end = -1  # stream index of the last value's last byte handed out
+
+    def values(self, ends: np.ndarray, digits: np.ndarray, suspect: np.ndarray) -> LaserValues:
+        previous = np.concatenate([[self._last_end], ends[:-1]])
+        junk = ends - previous - self._record
+        if len(ends):
+            self._last_end = int(ends[-1])
+        index = self._next_index + np.arange(len(ends), dtype=np.int64)
+        self._next_index += len(ends)
+        return LaserValues(ends, digits, suspect, index, junk > 0, junk)
+
+    def skip_to(self, end: int) -> None:
+        """Bytes up to stream index `end` are a preamble, not junk between values."""
+        self._last_end = end
 
 
 class BinaryValueDecoder:
-    """Incremental decoder of the binary stream. A value is decided once the two bytes after
-    it are known (they tell whether its neighbour is broken), so it is handed out with a
-    delay of at most three bytes."""
+    """Incremental decoder of the binary stream.
 
-    def __init__(self) -> None:
+    A value is a well-formed pair (H then L). Pairs that follow each other directly, each
+    within `max_step_digits` of the one before (error codes excepted: the sensor may report
+    one at any time), form a run; a run of at least `min_run` values is the sensor's, and
+    anything else (orphan bytes, short runs, an isolated jump: a value the sensor cannot
+    reach from its neighbours at its rate) is junk that takes no place in the sequence. The
+    value after junk is marked `resync`: how many of the sensor's values the junk replaced
+    only the receive times can tell (rig.sync). The outer values of a run next to junk are
+    SUSPECT (a pair whose H is the sensor's and whose L is noise looks well formed and close).
+    A value is decided once `LOOKAHEAD` more bytes are known, so it is handed out that late."""
+
+    def __init__(self, max_step_digits: int = 0, min_run: int = 3) -> None:
+        if max_step_digits < 0 or min_run < 1:
+            raise ValueError("max_step_digits must be >= 0 (0: no check) and min_run >= 1")
+        self.max_step_digits = max_step_digits
+        self.min_run = min_run
+        self._look = 2 * (min_run + 2)  # bytes after a value that decide it
         self._carry = b""
         self._carry_start = 0  # stream index of the carry's first byte
-        self._context = 0  # leading carry bytes already decided, kept as context
-        self._next_index = 0
+        self._decided = 0  # stream index up to which pair starts were decided
+        self._sequence = _Sequence(2)
+        self.implausible = 0  # isolated jumps taken out so far
 
     def feed(self, data: bytes) -> LaserValues:
         buffer = self._carry + data
-        decide_to = len(buffer) - 3
-        context = self._context
-        if decide_to <= context:
+        decide_to = self._carry_start + len(buffer) - self._look
+        if decide_to <= self._decided:
             self._carry = buffer
             return LaserValues.empty()
         b = np.frombuffer(buffer, dtype=np.uint8)
         flag = b >= 0x80
-        pair_at = np.zeros(len(b), dtype=bool)
-        pair_at[:-1] = flag[:-1] & ~flag[1:]
-        in_pair = pair_at.copy()
-        in_pair[1:] |= pair_at[:-1]
-        orphan = ~in_pair
-        starts = np.flatnonzero(pair_at[context:decide_to]) + context
-        broken = np.flatnonzero(orphan[context:decide_to]) + context
-        # The stream's very first value has no byte before it.
-        orphan_before = np.where(starts >= 1, orphan[np.maximum(starts - 1, 0)], False)
-        suspect = orphan_before | orphan[starts + 2]
+        starts = np.flatnonzero(flag[:-1] & ~flag[1:])  # pairs never overlap
         digits = ((b[starts].astype(np.int64) & 0x7F) << 7) | (b[starts + 1] & 0x7F)
-        values = LaserValues(
-            stream_end=self._carry_start + starts + 1,
-            digits=digits,
-            suspect=suspect,
-            sample_index=_sample_indices(self._next_index, starts, broken),
-            dropped=len(broken),
+        follows = np.diff(starts) == 2  # the next pair starts right after this one
+        steady = follows.copy()
+        if self.max_step_digits:
+            error = digits >= FIRST_ERROR_VALUE
+            jump = np.abs(np.diff(digits)) > self.max_step_digits
+            steady &= ~jump | error[:-1] | error[1:]
+        run = np.concatenate([[0], np.cumsum(~steady)])  # run number of each pair
+        trusted = np.bincount(run)[run] >= self.min_run
+        # Isolated jumps: a lone value between two pairs that follow it, which agree.
+        lone = ~trusted & (np.bincount(run)[run] == 1)
+        isolated = np.zeros(len(starts), dtype=bool)
+        isolated[1:-1] = lone[1:-1] & follows[:-1] & follows[1:]
+        before_ok = np.zeros(len(starts), dtype=bool)
+        before_ok[1:] = follows & trusted[:-1]
+        after_ok = np.zeros(len(starts), dtype=bool)
+        after_ok[:-1] = follows & trusted[1:]
+        position = self._carry_start + starts
+        if self._carry_start == 0:
+            before_ok |= position == 0  # the stream's first value has no byte before it
+        decide = (position >= self._decided) & (position < decide_to)
+        keep = decide & trusted
+        self.implausible += int(np.count_nonzero(decide & isolated))
+        values = self._sequence.values(
+            position[keep] + 1, digits[keep], ~(before_ok & after_ok)[keep]
         )
-        self._next_index += len(starts) + len(broken)
-        keep_from = max(decide_to - 2, 0)
+        self._decided = decide_to
+        # Keep context for the next bytes, cut at a pair's start (a lone L would look junk).
+        keep_from = max(decide_to - self._look - self._carry_start, 0)
+        if 0 < keep_from < len(buffer) and flag[keep_from - 1] and not flag[keep_from]:
+            keep_from -= 1
         self._carry = buffer[keep_from:]
         self._carry_start += keep_from
-        self._context = decide_to - keep_from
         return values
 
 
@@ -168,22 +226,22 @@ class AsciiValueDecoder:
     characters, spaces then digits (no leading zero), before a CR. The bytes before the first
     CR are a preamble (the stream may start mid-record) and are not counted, unless
     `starts_on_record` says the first byte starts a record (the output was off and drained).
-    A record is handed out once the record after it is complete, which tells whether it sits
-    next to a malformed one. (At most 1250 values/s come this way: plain Python is enough.)"""
+    A malformed record takes no place in the sequence (it may be noise with a CR in it); the
+    next good one is marked `resync`. A record is handed out once the record after it is
+    complete, which tells whether it sits next to a malformed one. (At most 1250 values/s
+    come this way: plain Python is enough.)"""
 
     def __init__(self, starts_on_record: bool = False) -> None:
         self._position = 0  # stream index of the next byte fed
         self._synced = starts_on_record
         self._partial = b""  # the current record's bytes so far (capped: longer is bad anyway)
-        self._held: tuple[int, int | None, int, bool] | None = None  # end, value, index, bad_before
-        self._next_index = 0
+        self._held: tuple[int, int | None, bool] | None = None  # end, value, bad_before
+        self._sequence = _Sequence(_ASCII_RECORD + 1)
 
     def feed(self, data: bytes) -> LaserValues:
         ends: list[int] = []
         digits: list[int] = []
         suspect: list[bool] = []
-        indices: list[int] = []
-        dropped = 0
         *complete, rest = data.split(b"\r")
         cr_at = self._position - 1
         for piece in complete:
@@ -191,27 +249,23 @@ class AsciiValueDecoder:
             record, self._partial = self._partial + piece, b""
             if not self._synced:
                 self._synced = True
+                self._sequence.skip_to(cr_at)
                 continue
             value = _parse_ascii_record(record)
-            dropped += value is None
             if self._held is not None:
-                end, held_value, index, bad_before = self._held
+                end, held_value, bad_before = self._held
                 if held_value is not None:
                     ends.append(end)
                     digits.append(held_value)
                     suspect.append(bad_before or value is None)
-                    indices.append(index)
                 bad_before = held_value is None
             else:
                 bad_before = False
-            self._held = (cr_at, value, self._next_index, bad_before)
-            self._next_index += 1
+            self._held = (cr_at, value, bad_before)
         self._partial = (self._partial + rest)[: _ASCII_RECORD + 1]
         self._position += len(data)
-        return LaserValues(
-            stream_end=np.array(ends, dtype=np.int64),
-            digits=np.array(digits, dtype=np.int64),
-            suspect=np.array(suspect, dtype=bool),
-            sample_index=np.array(indices, dtype=np.int64),
-            dropped=dropped,
+        return self._sequence.values(
+            np.array(ends, dtype=np.int64),
+            np.array(digits, dtype=np.int64),
+            np.array(suspect, dtype=bool),
         )

@@ -22,7 +22,13 @@ import numpy as np
 from drivers.interfaces import AngleBatch, DisplacementBatch
 from rig.recording import SessionWriter
 from rig.session.monitor import SessionMonitor
-from rig.sync import OnlineClockSync, byte_time_s, grouped_arrival_times_ns
+from rig.sync import (
+    OnlineClockSync,
+    Settled,
+    SlotResync,
+    byte_time_s,
+    grouped_arrival_times_ns,
+)
 
 # Largest backlog of batches before the readers are told the writer cannot keep up.
 QUEUE_LIMIT = 10_000
@@ -33,6 +39,30 @@ PUT_WAIT_S = 1.0  # a full queue for this long: the host cannot keep up, the ses
 FINISH_STALL_S = 10.0
 
 BatchT = TypeVar("BatchT", AngleBatch, DisplacementBatch)
+
+
+def _rows(batch: BatchT, first: int, stop: int) -> BatchT:
+    """Samples [first, stop) of a batch (its losses go with the first part)."""
+    part: dict[str, Any] = {}
+    for item in fields(batch):
+        value = getattr(batch, item.name)
+        if isinstance(value, np.ndarray):
+            part[item.name] = value[first:stop]
+        elif item.name == "dropped":
+            part[item.name] = value if first == 0 else 0
+        else:
+            part[item.name] = value
+    return type(batch)(**part)
+
+
+def _arrival_ns(
+    host_time_ns: np.ndarray, byte_offset: np.ndarray, junk_bytes: np.ndarray, byte_s: float
+) -> np.ndarray:
+    """Back-dated arrival of each sample, counting the instrument's own bytes only: noise is
+    no byte of the instrument's and did not hold its bytes back (a device's UART keeps its
+    pace), so the samples before it in a read arrived no earlier for it."""
+    own_offset = byte_offset - np.cumsum(junk_bytes)
+    return grouped_arrival_times_ns(host_time_ns, own_offset, 1, byte_s)
 
 
 def _merge(first: BatchT, second: BatchT) -> BatchT:
@@ -114,7 +144,9 @@ class Recorder:
         laser_mount: LaserMount,
         stall_timeout_s: float,
         on_fault: Callable[[str], None],
+        laser_value_bytes: int = 2,
     ) -> None:
+        """`laser_value_bytes`: one laser value on the wire (2 binary, 6 ASCII)."""
         self.writer = writer
         self.clock = clock
         self.monitor = monitor
@@ -134,11 +166,20 @@ class Recorder:
         self._laser_sync = OnlineClockSync(
             break_s=break_s, min_step_ns=1, transport_delay_s=laser_delay_s
         )
+        self._laser_value_bytes = laser_value_bytes
+        self._laser_slots: SlotResync | None = None  # made with the first value's period
+        # Laser values waiting for their slots (after a corruption burst or a reconnection).
+        self._unplaced: tuple[DisplacementBatch, np.ndarray] | None = None
+        self._encoder_sequence: int | None = None
         self._mount = laser_mount
         self._laser_zero_mm = laser_mount.zero_mm
         self._held_laser: list[DisplacementBatch] = []
         self.samples = {"encoder": 0, "laser": 0}
         self.dropped = {"encoder": 0, "laser": 0}
+        # Corruption bursts on each line and the bytes in them that were none of the
+        # instrument's (counted apart from the samples lost: `dropped`).
+        self.bursts = {"encoder": 0, "laser": 0}
+        self.inserted_bytes = {"encoder": 0, "laser": 0}
         self.failed = False
         self._handled = 0  # items taken off the queue: the writer's progress
         self._behind = False  # the queue was found full (said once)
@@ -264,6 +305,12 @@ class Recorder:
 
     def _end(self, detail: dict[str, Any]) -> None:
         self._release_held_laser()
+        if self._laser_slots is not None:
+            try:
+                self._write_placed(self._laser_slots.flush())
+            except Exception as error:  # as in _write: say so, keep what is there
+                self.failed = True
+                self.on_fault(f"recording failed: {error}")
         figures = self.monitor.snapshot()
         detail = {
             **detail,
@@ -271,6 +318,10 @@ class Recorder:
             "laser_samples": self.samples["laser"],
             "encoder_dropped": self.dropped["encoder"],
             "laser_dropped": self.dropped["laser"],
+            "encoder_corruption_bursts": self.bursts["encoder"],
+            "laser_corruption_bursts": self.bursts["laser"],
+            "encoder_inserted_bytes": self.inserted_bytes["encoder"],
+            "laser_inserted_bytes": self.inserted_bytes["laser"],
             "rotations": figures.rotations,
             "net_rotations": figures.net_rotations,
         }
@@ -288,11 +339,18 @@ class Recorder:
         if len(batch.counts) == 0:
             self.monitor.add_angle(np.empty(0), np.empty(0), np.empty(0), batch.dropped)
             return
-        arrival = grouped_arrival_times_ns(
-            batch.host_time_ns, batch.byte_offset, 1, self._encoder_byte_s
+        arrival = _arrival_ns(
+            batch.host_time_ns, batch.byte_offset, batch.junk_bytes, self._encoder_byte_s
         )
         receive = self.clock.from_monotonic(arrival)
         sync = self._encoder_sync.update(batch.device_time_s, receive)
+        previous = self._encoder_sequence
+        before = batch.sequence[0] - 1 if previous is None else previous
+        lost = np.maximum(np.diff(np.concatenate([[before], batch.sequence])) - 1, 0)
+        self._encoder_sequence = int(batch.sequence[-1])
+        for row in np.flatnonzero(batch.junk_bytes > 0).tolist():
+            junk = int(batch.junk_bytes[row])
+            self._burst("encoder", int(sync[row]), junk, int(lost[row]), inserted=junk)
         unwrapped = np.asarray(batch.angle_rad, dtype=np.float64)
         wrapped = np.mod(unwrapped + math.pi, 2 * math.pi) - math.pi
         self.writer.write_encoder(
@@ -328,17 +386,61 @@ class Recorder:
         if len(batch.digits) == 0:
             self.monitor.add_displacement(np.empty(0), np.empty(0), np.empty(0), batch.dropped)
             return
-        arrival = grouped_arrival_times_ns(
-            batch.host_time_ns, batch.byte_offset, 1, self._laser_byte_s
+        arrival = _arrival_ns(
+            batch.host_time_ns, batch.byte_offset, batch.junk_bytes, self._laser_byte_s
         )
         receive = self.clock.from_monotonic(arrival)
-        device_time = batch.sample_index * batch.sample_period_s
-        sync = self._laser_sync.update(device_time, receive)
-        assert self._laser_zero_mm is not None
-        support_mm = self._mount.direction * (batch.displacement_mm - self._laser_zero_mm)
-        support_mm = np.where(batch.flags == 0, support_mm, np.nan)
-        self.writer.write_laser(
-            sync, device_time, batch.digits, support_mm, batch.flags, receive_time_ns=receive
-        )
-        self.samples["laser"] += len(batch.digits)
-        self.monitor.add_displacement(self._session_s(sync), support_mm, batch.flags, batch.dropped)
+        if self._laser_slots is None:
+            self._laser_slots = SlotResync(batch.sample_period_s, self._laser_sync)
+        if self._unplaced is None:
+            self._unplaced = (batch, receive)
+        else:
+            held, held_receive = self._unplaced
+            self._unplaced = (_merge(held, batch), np.concatenate([held_receive, receive]))
+        self._write_placed(self._laser_slots.update(batch.sample_index, receive, batch.resync))
+
+    def _write_placed(self, placed: list[Settled]) -> None:
+        """Write the laser values the slot resync has placed, oldest first."""
+        for part in placed:
+            assert self._unplaced is not None and self._laser_zero_mm is not None
+            held, held_receive = self._unplaced
+            batch = _rows(held, 0, part.count)
+            receive = held_receive[: part.count]
+            rest = len(held_receive) - part.count
+            self._unplaced = (
+                (_rows(held, part.count, len(held_receive)), held_receive[part.count :])
+                if rest
+                else None
+            )
+            support_mm = self._mount.direction * (batch.displacement_mm - self._laser_zero_mm)
+            support_mm = np.where(batch.flags == 0, support_mm, np.nan)
+            self.writer.write_laser(
+                part.synced_ns,
+                part.device_s,
+                batch.digits,
+                support_mm,
+                batch.flags,
+                receive_time_ns=receive,
+            )
+            lost = int(part.lost.sum())
+            self.dropped["laser"] += lost
+            for row in np.flatnonzero(batch.junk_bytes > 0).tolist():
+                junk, slots = int(batch.junk_bytes[row]), int(part.lost[row])
+                inserted = max(0, junk - self._laser_value_bytes * slots)
+                self._burst("laser", int(part.synced_ns[row]), junk, slots, inserted)
+            self.samples["laser"] += part.count
+            self.monitor.add_displacement(
+                self._session_s(part.synced_ns), support_mm, batch.flags, batch.dropped + lost
+            )
+
+    def _burst(self, stream: str, time_ns: int, junk: int, lost: int, inserted: int) -> None:
+        """One corruption burst: an event, and the counts."""
+        self.bursts[stream] += 1
+        self.inserted_bytes[stream] += inserted
+        detail = {
+            "stream": stream,
+            "junk_bytes": junk,
+            "inserted_bytes": inserted,
+            "samples_lost": lost,
+        }
+        self.writer.write_event(time_ns, "line_corruption", detail)

@@ -262,6 +262,7 @@ class SessionRunner:
             laser_mount=LaserMount(config.laser_mount.zero_mm, config.laser_mount.direction),
             stall_timeout_s=config.safety.stall_timeout_s,
             on_fault=self._stop.fault,
+            laser_value_bytes=2 if config.laser_config.output == "binary" else 6,
         ).start()
         self._recorder = recorder
         recorder.put_event("instruments", identities)

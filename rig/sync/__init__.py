@@ -28,6 +28,7 @@ from rig.sync.envelope import Line, envelope_line, huber_line
 from rig.sync.online import OnlineClockSync
 from rig.sync.sample_clock import OnlineSampleClock, SampleClockFit, fit_sample_clock
 from rig.sync.serial_timing import arrival_times_ns, byte_time_s, grouped_arrival_times_ns
+from rig.sync.slots import Settled, SlotResync
 
 __all__ = [
     "ARDUINO_MICROS_MODULUS",
@@ -40,6 +41,8 @@ __all__ = [
     "OnlineClockSync",
     "OnlineSampleClock",
     "SampleClockFit",
+    "Settled",
+    "SlotResync",
     "arrival_times_ns",
     "byte_time_s",
     "envelope_line",

@@ -121,6 +121,7 @@ def sensor(pty: PtyPair, **changes: object) -> ILD1700:
         "reply_timeout_s": 0.3,
         "startup_timeout_s": 1.0,
         "stall_timeout_s": 0.3,
+        "max_step_digits": 0,  # VALUES jump across the range on purpose (every flag in turn)
     }
     return ILD1700(ILD1700Config.model_validate(settings | changes))
 

@@ -26,7 +26,7 @@ from tests.drivers.streams import chunks_at
 def test_manual_examples() -> None:
     assert encode_binary(np.array([2099])) == b"\x90\x33"  # [1700 p.61]
     assert encode_ascii(np.array([2099])) == b" 2099\r"
-    values = BinaryValueDecoder().feed(b"\x90\x33" + b"\x80\x00" * 2)
+    values = BinaryValueDecoder().feed(b"\x90\x33" + b"\x80\x00" * 5)
     assert values.digits[0] == 2099
     values = AsciiValueDecoder().feed(b"\r 2099\r    0\r")
     assert values.digits.tolist() == [2099]
@@ -58,13 +58,7 @@ def test_reserves_and_error_codes_are_flagged_never_numbers() -> None:
 
 
 def collect(parts: list[LaserValues]) -> LaserValues:
-    return LaserValues(
-        stream_end=np.concatenate([p.stream_end for p in parts]),
-        digits=np.concatenate([p.digits for p in parts]),
-        suspect=np.concatenate([p.suspect for p in parts]),
-        sample_index=np.concatenate([p.sample_index for p in parts]),
-        dropped=sum(p.dropped for p in parts),
-    )
+    return LaserValues.joined(parts)
 
 
 def feed_each(decoder: BinaryValueDecoder | AsciiValueDecoder, chunks: list[bytes]) -> list:
@@ -77,12 +71,12 @@ values_strategy = st.lists(st.integers(0, 16383), min_size=1, max_size=200)
 @settings(max_examples=100, deadline=None)
 @given(values=values_strategy, cuts=st.lists(st.integers(0, 10**5), max_size=10))
 def test_binary_stream_round_trip_in_any_chunks(values: list[int], cuts: list[int]) -> None:
-    data = encode_binary(np.array(values)) + b"\x80\x00"  # one more value to vouch for the last
+    pad = b"\x80\x00" * 5  # the last value is held until five more are known
+    data = encode_binary(np.array(values)) + pad
     got = collect(feed_each(BinaryValueDecoder(), chunks_at(data, cuts)))
-    # The last value is held until two more bytes are known.
     n = len(values)
     assert got.digits.tolist() == values[:n]
-    assert not got.suspect.any() and got.dropped == 0
+    assert not got.suspect.any() and not got.resync.any() and not got.junk_bytes.any()
     assert got.sample_index.tolist() == list(range(n))
     assert got.stream_end.tolist() == list(range(1, 2 * n, 2))
 
@@ -93,7 +87,7 @@ def test_ascii_stream_round_trip_in_any_chunks(values: list[int], cuts: list[int
     data = b"17\r" + encode_ascii(np.array([*values, 0]))  # a partial record first
     got = collect(feed_each(AsciiValueDecoder(), chunks_at(data, cuts)))
     assert got.digits.tolist() == values
-    assert not got.suspect.any() and got.dropped == 0
+    assert not got.suspect.any() and not got.resync.any() and not got.junk_bytes.any()
     assert got.stream_end.tolist() == [3 + 6 * k + 5 for k in range(len(values))]
 
 
@@ -116,32 +110,71 @@ def test_binary_single_byte_faults_never_yield_a_wrong_good_value(
     # Events at least three values apart, applied from the back so positions stay valid.
     slots = sorted({(where % len(values)) // 4 * 4 for _, _, where in events}, reverse=True)
     applied = 0
-    deleted_only = True
     for slot, (kind, byte, where) in zip(slots, events, strict=False):
         at = 2 * slot + where % 2
         if kind == "delete":
             del data[at]
         elif kind == "insert":
             data[at:at] = bytes([byte])
-            deleted_only = False
         else:
             data[at] ^= 0x80
-            deleted_only = False
         applied += 1
-    data += b"\x80\x00\x80\x00"
+    data += b"\x80\x00" * 6
     got = collect(feed_each(BinaryValueDecoder(), chunks_at(bytes(data), cuts)))
     good = got.digits[~got.suspect].tolist()
     # Every value handed out as good is the one sent, in order.
-    it = iter([*values, 0, 0])
+    it = iter([*values, *[0] * 6])
     assert all(any(v == sent for sent in it) for v in good)
-    assert got.dropped >= applied
-    if deleted_only:
-        # A lost byte costs its value's slot, so good values keep their place in the sequence.
-        for index, value in zip(got.sample_index[~got.suspect], good, strict=True):
-            assert ([*values, 0, 0])[index] == value
+    # Each fault leaves junk, and the value after it is marked: its place is not in the bytes.
+    assert got.resync.sum() >= (applied > 0)
+    assert (got.resync == (got.junk_bytes > 0)).all()
     # Values away from the faults all come through.
     near = {s + d for s in slots[:applied] for d in range(-2, 3)}
     assert len(good) >= len(values) - len(near)
+
+
+def smooth_values(rng: np.random.Generator, n: int) -> np.ndarray:
+    """A target moving as the support does: small steps, far from the range's ends."""
+    return 8000 + np.cumsum(rng.integers(-30, 31, n))
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), cuts=st.lists(st.integers(0, 10**5), max_size=6))
+def test_noise_bursts_take_no_place_and_each_is_marked(seed: int, cuts: list[int]) -> None:
+    """Bursts of 1-32 random bytes inserted anywhere (inside a value too), 15-25 values
+    apart: no good value that was not sent, and the value after each burst, only those,
+    marked `resync`."""
+    rng = np.random.default_rng(seed)
+    values = smooth_values(rng, 600)
+    data = bytearray(encode_binary(values))
+    count = int(rng.integers(1, 10))
+    places = 40 * np.arange(1, count + 1) + rng.integers(-10, 11, count)
+    for at in places[::-1].tolist():
+        data[at:at] = rng.integers(0, 256, int(rng.integers(1, 33)), dtype=np.uint8).tobytes()
+    data += encode_binary(values[-1:].repeat(6))
+    got = collect(feed_each(BinaryValueDecoder(max_step_digits=400), chunks_at(bytes(data), cuts)))
+    good = got.digits[~got.suspect].tolist()
+    it = iter([*values.tolist(), *[int(values[-1])] * 6])
+    assert all(any(v == sent for sent in it) for v in good)
+    assert (got.resync == (got.junk_bytes > 0)).all()
+    # Any insertion leaves at least one byte that pairs with nothing (or a pair out of step).
+    assert got.resync.sum() == count
+
+
+def test_an_isolated_jump_is_taken_out_and_its_place_left_open() -> None:
+    """A well-formed value the target cannot reach at this rate, between two that agree,
+    is no measurement: it is not handed out, its neighbours are suspect, and the value after
+    it is marked."""
+    values = smooth_values(np.random.default_rng(4), 40)
+    data = bytearray(encode_binary(values))
+    data[40:40] = encode_binary(np.array([values[19] + 5000]))  # after value 19, well formed
+    data += encode_binary(values[-1:].repeat(6))
+    decoder = BinaryValueDecoder(max_step_digits=400)
+    got = decoder.feed(bytes(data))
+    assert decoder.implausible == 1
+    assert got.digits[:40].tolist() == values.tolist()
+    assert np.flatnonzero(got.suspect[:40]).tolist() == [19, 20]
+    assert np.flatnonzero(got.resync).tolist() == [20] and got.junk_bytes.sum() == 2
 
 
 # The ASCII format can detect a byte lost or inserted, a byte turned into a non-digit, and
@@ -188,7 +221,7 @@ def test_ascii_faults_never_yield_a_wrong_good_value(
     it = iter([*values, 1])
     assert all(any(v == sent for sent in it) for v in good)
     if touched:
-        assert got.dropped >= 1
+        assert got.resync.any()
     # A lost CR merges a record with the next; both neighbours of the bad one are suspect.
     near = {k + d for k in touched for d in (-1, 0, 1, 2)}
     assert len(good) >= len(values) - len(near)

@@ -29,6 +29,8 @@ def laser_batch(first: int, count: int, mm: np.ndarray) -> DisplacementBatch:
         sample_index=np.arange(first, first + count, dtype=np.int64),
         sample_period_s=1 / RATE_HZ,
         dropped=0,
+        resync=np.zeros(count, dtype=bool),
+        junk_bytes=np.zeros(count, dtype=np.int64),
     )
 
 
@@ -45,6 +47,7 @@ def encoder_batch(first: int, count: int) -> AngleBatch:
         sequence=index,
         counts_per_rev=4096,
         dropped=1 if first else 0,
+        junk_bytes=np.zeros(count, dtype=np.int64),
     )
 
 
