@@ -16,6 +16,7 @@ fit has a line, a break costs no slot."""
 from __future__ import annotations
 
 import itertools
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,8 +40,8 @@ class SlotResync:
         period_s: float,
         sync: OnlineClockSync,
         *,
-        settle_s: float = 0.5,
-        max_hold_s: float = 3.0,
+        settle_s: float = 2.0,
+        max_hold_s: float = 6.0,
     ) -> None:
         """`settle_s`, `max_hold_s`: receive-time spans (the unit of `receive_ns`, in s)."""
         if not (period_s > 0 and 0 < settle_s <= max_hold_s):
@@ -53,6 +54,10 @@ class SlotResync:
         self._last_slot: int | None = None  # slot of the last sample handed out
         self._last_index: int | None = None  # its index as the decoder numbered it
         self._held: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        # The least-delayed sample of each piece placed over the last `settle_s`: (device s,
+        # receive ns). The floor before a break is measured on them, against the same line
+        # as the floor after it, so the line's own offset error cancels.
+        self._recent: deque[tuple[float, int]] = deque()
 
     @property
     def holding(self) -> bool:
@@ -109,16 +114,23 @@ class SlotResync:
             base[first:stop] = next_slot + index[first:stop] - index[first]
             next_slot = int(base[stop - 1]) + 1
         steps = np.zeros(len(bounds) - 1, dtype=np.int64)
-        if self.sync.ready:
+        if self.sync.ready and self._recent:
             step_ns = self.period_s * (1.0 + self.sync.skew_ppm * 1e-6) * 1e9
-            mapped = self.sync.to_host_ns(base * self.period_s)
-            late = receive_ns - mapped - self.sync.transport_delay_s * 1e9
-            floors = np.minimum.reduceat(late, bounds[:-1])
-            counts = np.round(floors / step_ns).astype(np.int64)
+            floors = np.minimum.reduceat(
+                self._late_ns(base * self.period_s, receive_ns), bounds[:-1]
+            )
+            recent = np.array(self._recent)
+            before = float(self._late_ns(recent[:, 0], recent[:, 1].astype(np.int64)).min())
+            counts = np.round((floors - before) / step_ns).astype(np.int64)
             # Each count is at most any later one (slots are only ever lost), never negative.
             steps = np.maximum(np.minimum.accumulate(counts[::-1])[::-1], 0)
         self.breaks += len(bounds) - 1
         return [self._finish(index, base + np.repeat(steps, np.diff(bounds)), receive_ns)]
+
+    def _late_ns(self, device_s: np.ndarray, receive_ns: np.ndarray) -> np.ndarray:
+        """Receive time above the current line (the sync's transport delay taken out)."""
+        mapped = self.sync.to_host_ns(device_s)
+        return receive_ns - mapped - self.sync.transport_delay_s * 1e9
 
     def _place(self, index: np.ndarray, receive_ns: np.ndarray) -> Settled:
         """Samples that continue the numbering: slots follow the decoder's index."""
@@ -134,4 +146,8 @@ class SlotResync:
         device_s = slots * self.period_s
         synced = self.sync.update(device_s, receive_ns)
         self._last_slot, self._last_index = int(slots[-1]), int(index[-1])
+        least = int(np.argmin(self._late_ns(device_s, receive_ns)))
+        self._recent.append((float(device_s[least]), int(receive_ns[least])))
+        while len(self._recent) > 1 and self._recent[0][1] < receive_ns[-1] - self.settle_s * 1e9:
+            self._recent.popleft()
         return Settled(len(index), device_s, synced, lost)

@@ -1,0 +1,199 @@
+"""Noise on a serial line during a session, in real time on the twins (real pyserial on their
+ptys, the recording read back): the stream's time base survives it. After a second of bursts
+of random bytes (16 bytes, 50 a second) each stream's recorded times agree with the twins'
+truth to within 1 ms from 2 s after the last burst, every recorded good value is the one the
+twin sent at its place, the samples lost are counted exactly, the inserted bytes exactly and
+apart from them, and each burst is an event."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rig.recording import read_session
+from rig.session.config import load_session_config
+from rig.session_data import SessionData
+from sim_devices.config import Garbage
+from tests.session.session_helpers import (
+    COMMAND_TABLE,
+    ENCODER_ZERO_12BIT,
+    TwinRun,
+    run_on_twins,
+    session_toml,
+)
+
+SPEED = 1.0  # real time: the slots a burst spans are read off receive times
+BURST_AT_S, BURST_FOR_S = 2.0, 1.0  # after output-on [plant s]
+SETTLED_AFTER_S = 2.0  # the times must be right again this long after the last burst
+BOUND_S = 1e-3
+
+
+def _session(tmp_path: Path, protocol: str) -> Path:
+    (tmp_path / "twins.toml").write_text(
+        f"""
+seed = 7
+speed = {SPEED}
+[encoder]
+protocol = "{protocol}"
+magnet_zero_counts = {ENCODER_ZERO_12BIT}
+[laser]
+rest_distance_mm = 40.3
+boot_s = 0.3
+clock_error_ppm = -300.0
+[awg]
+command_table = "{COMMAND_TABLE}"
+"""
+    )
+    text = session_toml(tmp_path, duration_s=6.5).replace(
+        'protocol = "legacy-a7"', f'protocol = "{protocol}"'
+    )
+    (tmp_path / "session.toml").write_text(text.replace("lead_in_s = 0.5", "lead_in_s = 2.0"))
+    return tmp_path / "session.toml"
+
+
+def _run_with_garbage(tmp_path: Path, device: str, protocol: str) -> tuple[TwinRun, float]:
+    """A session with a second of bursts on `device`'s line; returns it and the plant time
+    the bursts ended."""
+    config = load_session_config(_session(tmp_path, protocol))
+    held: dict[str, float] = {}
+
+    def inject(twins: Any) -> None:
+        start = twins.now() + BURST_AT_S
+        fault = Garbage(
+            device=device, at_s=start, duration_s=BURST_FOR_S, events_per_s=50.0, burst_bytes=16
+        )
+        held["end"] = twins.inject(fault).end_s
+
+    run = run_on_twins(config, after_output_on=inject)
+    assert run.result.completed and not run.result.faults, run.result.faults
+    return run, held["end"]
+
+
+def _session_s(run: TwinRun, data: SessionData) -> Callable[[np.ndarray], np.ndarray]:
+    clock, plant_clock = run.runner.clock, run.twins.clock
+    assert clock is not None
+
+    def of(plant_s: np.ndarray) -> np.ndarray:
+        ns = clock.from_monotonic(plant_clock.monotonic_ns_of(np.asarray(plant_s, float)))
+        return (ns - data.start_time_ns) * 1e-9
+
+    return of
+
+
+def _laser_rows(
+    data: SessionData, sent_digits: np.ndarray, sent_s: np.ndarray, before_s: float
+) -> np.ndarray:
+    """The row of what the sensor sent behind each recorded value, by its recorded slot from
+    the first: placed by the values recorded before `before_s` (the first one's time, then
+    a few rows either way, keeping the one where they all agree)."""
+    stream = data.displacement
+    assert stream is not None
+    period = 1 / 2500.0
+    slots = np.round((stream.device_time - stream.device_time[0]) / period).astype(np.int64)
+    nearest = int(np.argmin(np.abs(sent_s - stream.time[0])))
+    placing = (stream.flags == 0) & (stream.time < before_s)
+    for first in sorted(range(nearest - 50, nearest + 51), key=lambda r: abs(r - nearest)):
+        rows = first + slots
+        inside = first >= 0 and rows[-1] < len(sent_digits)
+        if inside and np.array_equal(sent_digits[rows][placing], stream.digits[placing]):
+            return rows
+    raise AssertionError("the recorded laser values are not the ones sent at their slots")
+
+
+def _events(data: SessionData, stream: str) -> list[dict[str, Any]]:
+    return [
+        event.detail
+        for event in data.events
+        if event.kind == "line_corruption" and event.detail.get("stream") == stream
+    ]
+
+
+def _end_figures(data: SessionData) -> dict[str, Any]:
+    return next(event.detail for event in data.events if event.kind == "session_end")
+
+
+def test_garbage_on_the_laser_line_keeps_its_time_base(tmp_path: Path) -> None:
+    run, burst_end = _run_with_garbage(tmp_path, "laser", "rigenc-v1")
+    data = read_session(run.result.path)
+    truth = run.twins.truth().laser
+    session_s = _session_s(run, data)
+    sent = np.asarray(truth["sent"], dtype=bool)
+    sent_digits = np.asarray(truth["digits"])[sent].astype(np.int64)
+    sent_s = session_s(np.asarray(truth["t_sample"])[sent])
+    bursts_s = session_s(np.array([burst_end - BURST_FOR_S, burst_end]))
+    rows = _laser_rows(data, sent_digits, sent_s, before_s=float(bursts_s[0]))
+    stream = data.displacement
+    assert stream is not None
+    good = stream.flags == 0
+    # Every good value is the one sent at its slot, before the bursts and after them: the
+    # slots the bursts took are all counted. (Within a stretch of bursts closer together
+    # than the receive times can resolve, a value may sit a slot or two off; it is one sent.)
+    after = stream.time > bursts_s[1] + SETTLED_AFTER_S / 2
+    np.testing.assert_array_equal(stream.digits[good & after], sent_digits[rows][good & after])
+    during = good & ~after & (stream.time >= bursts_s[0])
+    near = [
+        np.isin(d, sent_digits[max(r - 10, 0) : r + 11])
+        for d, r in zip(stream.digits[during], rows[during], strict=True)
+    ]
+    assert all(near), "a value no sensor sent was recorded as good"
+    # Samples lost: exactly the sent values the recording lacks; bytes inserted: exactly the
+    # twin's, counted apart from them, in the events and the final figures alike.
+    missing = np.setdiff1d(np.arange(rows[0], rows[-1] + 1), rows)
+    assert len(missing) > 0 and (np.diff(rows) > 0).all()
+    assert run.result.dropped["laser"] == len(missing)
+    inserted = run.twins.laser.link.counters.inserted
+    events = _events(data, "laser")
+    assert inserted > 0 and sum(e["inserted_bytes"] for e in events) == inserted
+    assert sum(e["samples_lost"] for e in events) == len(missing)
+    figures = _end_figures(data)
+    assert figures["laser_inserted_bytes"] == inserted
+    assert figures["laser_corruption_bursts"] == len(events)
+    # The time base: from 2 s after the bursts every value within 1 ms of its true time.
+    error = stream.time - sent_s[rows]
+    settled = sent_s[rows] >= bursts_s[1] + SETTLED_AFTER_S
+    assert settled.sum() > 2000
+    assert np.abs(error[settled]).max() < BOUND_S, np.abs(error[settled]).max()
+    _assert_encoder_on_time(run, data, session_s, burst_end)
+
+
+def test_garbage_on_the_encoder_line_keeps_its_time_base(tmp_path: Path) -> None:
+    run, burst_end = _run_with_garbage(tmp_path, "encoder", "rigenc-v1")
+    data = read_session(run.result.path)
+    truth = run.twins.truth()
+    boot = truth.encoder["t_sample"] >= truth.encoder_boots[-1]
+    sent_us = np.round(truth.encoder["device_time_s"][boot] * 1e6).astype(np.int64)
+    assert data.angle is not None
+    recorded_us = np.round(data.angle.device_time * 1e6).astype(np.int64)
+    rows = np.searchsorted(sent_us, recorded_us)
+    assert (sent_us[rows] == recorded_us).all(), "an encoder sample recorded that was not sent"
+    np.testing.assert_array_equal(truth.encoder["counts"][boot][rows], data.angle.counts)
+    missing = np.setdiff1d(np.arange(rows[0], rows[-1] + 1), rows)
+    assert len(missing) > 0 and run.result.dropped["encoder"] == len(missing)
+    inserted = run.twins.encoder.link.counters.inserted
+    events = _events(data, "encoder")
+    assert inserted > 0 and sum(e["inserted_bytes"] for e in events) == inserted
+    assert sum(e["samples_lost"] for e in events) == len(missing)
+    assert _end_figures(data)["encoder_inserted_bytes"] == inserted
+    _assert_encoder_on_time(run, data, _session_s(run, data), burst_end)
+
+
+def _assert_encoder_on_time(
+    run: TwinRun,
+    data: SessionData,
+    session_s: Callable[[np.ndarray], np.ndarray],
+    burst_end: float,
+) -> None:
+    truth = run.twins.truth()
+    boot = truth.encoder["t_sample"] >= truth.encoder_boots[-1]
+    sent_us = np.round(truth.encoder["device_time_s"][boot] * 1e6).astype(np.int64)
+    assert data.angle is not None
+    recorded_us = np.round(data.angle.device_time * 1e6).astype(np.int64)
+    rows = np.searchsorted(sent_us, recorded_us)
+    true_s = session_s(truth.encoder["t_sample"][boot][rows])
+    settled = true_s >= float(session_s(np.array([burst_end]))[0]) + SETTLED_AFTER_S
+    assert settled.sum() > 2000
+    error = np.abs(data.angle.time - true_s)[settled]
+    assert error.max() < BOUND_S, error.max()
