@@ -23,8 +23,10 @@ if TYPE_CHECKING:
 
 # Exit codes: 0 the session ran its duration; 1 it stopped on a fault (data kept); 2 it was
 # refused (config, thermal budget, busy solenoid, a waveform the generator cannot hold, an
-# existing output file); 128+N stopped by signal N (data kept).
+# existing output file); 3 it ran its duration but an instrument was lost for a while and
+# reconnected (the gaps are events); 128+N stopped by signal N (data kept).
 EXIT_FAULT = 1
+EXIT_INTERRUPTED = 3  # completed, but an instrument was lost for a while (the gaps are events)
 
 
 def register(app: typer.Typer) -> None:
@@ -89,18 +91,28 @@ def run(
         raise typer.Exit(EXIT_FAULT)
     if result.signal_name is not None:
         raise typer.Exit(EXIT_BY_SIGNAL.get(result.signal_name, EXIT_FAULT))
+    if result.interruptions:
+        raise typer.Exit(EXIT_INTERRUPTED)
 
 
 def _report(result: SessionResult) -> None:
     style = "green" if result.completed else "yellow"
     say(f"recorded {result.path}", style, result.stop_reason)
     for name, count in result.samples.items():
-        say(f"  {name}: {count} samples, {result.dropped.get(name, 0)} dropped")
+        noise = ""
+        if result.bursts.get(name):
+            noise = (
+                f", {result.bursts[name]} corruption bursts"
+                f" ({result.inserted_bytes.get(name, 0)} bytes of noise)"
+            )
+        say(f"  {name}: {count} samples, {result.dropped.get(name, 0)} dropped{noise}")
     say(f"  rotations: {result.rotations}")
     if result.output_off_confirmed is True:
         say("  output off: confirmed by the relay signal")
     elif result.output_off_confirmed is None:
         say("  output off: sent, not confirmed (no relay signal to watch)", "yellow")
+    for interruption in result.interruptions:
+        say(interruption, "yellow", "  interrupted")
     for fault in result.faults:
         say(fault, "bold red", "  fault")
     typer.echo(str(result.path))

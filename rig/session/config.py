@@ -73,6 +73,21 @@ class SafetyConfig(StrictModel):
         le=600,
         description="how long the runner and the guardian keep trying to switch off [s]",
     )
+    reconnect_timeout_s: float = Field(
+        20.0,
+        gt=0,
+        le=600,
+        description="how long a serial instrument whose port vanished (a USB cable pulled) is"
+        " waited for: its stable path is reopened when it comes back, the other streams go on"
+        " recording meanwhile; after this the session stops on the fault [s]",
+    )
+    on_encoder_loss: Literal["output_off", "continue"] = Field(
+        "output_off",
+        description="what the output does while the encoder board is lost (its relay signal is"
+        " the only check that the generator does what it is told): 'output_off' switches it"
+        " off and back on when the board is back (the safe default); 'continue' leaves it on,"
+        " unwatched, which the guardian's time limit still bounds",
+    )
     flush_interval_s: float = Field(
         0.5,
         gt=0,

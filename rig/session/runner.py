@@ -41,7 +41,7 @@ from rig.session.live_view import LiveView, SessionStatus, ThermalFigures
 from rig.session.marks import MarkReader
 from rig.session.monitor import SessionMonitor
 from rig.session.output import GeneratorLink
-from rig.session.readers import GeneratorWatch, StreamReader
+from rig.session.readers import GeneratorWatch, Reconnect, StreamReader, reopen
 from rig.session.recorder import FINISH_STALL_S, LaserMount, Recorder, SessionClock
 from rig.session.stopping import StopControl, StopRequested, signals_request_stop
 from rig.session.thermal import ThermalBudget, longest_on_run_s
@@ -77,9 +77,13 @@ class SessionResult:
     faults: list[str] = field(default_factory=list)
     output_off_confirmed: bool | None = None  # None: could not be checked (no relay signal)
     samples: dict[str, int] = field(default_factory=dict)
-    dropped: dict[str, int] = field(default_factory=dict)
+    dropped: dict[str, int] = field(default_factory=dict)  # samples lost
+    bursts: dict[str, int] = field(default_factory=dict)  # corruption bursts on each line
+    inserted_bytes: dict[str, int] = field(default_factory=dict)  # bytes of noise in them
     rotations: int = 0
     signal_name: str | None = None  # the signal that stopped it, if any
+    # Instruments lost and reconnected during the session, said plainly (the gaps are events).
+    interruptions: list[str] = field(default_factory=list)
 
 
 @contextlib.contextmanager
@@ -167,6 +171,9 @@ class SessionRunner:
         self._twins: Any = None
         self._truth_until = -math.inf
         self.clock: SessionClock | None = None  # the session clock, once the session starts
+        self._encoder_reader: StreamReader[Any] | None = None
+        self._off_for_encoder_loss = False  # the output was switched off while it was lost
+        self._interruptions: list[str] = []
 
     @property
     def stop_signal(self) -> str | None:
@@ -287,8 +294,10 @@ class SessionRunner:
                 recorder.put_encoder,
                 self._stop.fault,
                 stall,
+                self._reconnect("encoder", reopen(instruments.encoder), clock),
             )
         ]
+        self._encoder_reader = readers[0]
         readers[0].start()
         watch = GeneratorWatch(
             self._link,
@@ -307,6 +316,7 @@ class SessionRunner:
                     recorder.put_laser,
                     self._stop.fault,
                     stall,
+                    self._reconnect("laser", reopen(instruments.laser, start=True), clock),
                 )
             )
             readers[1].start()
@@ -333,7 +343,10 @@ class SessionRunner:
         result.signal_name = self._stop.signal_name
         result.samples = dict(recorder.samples)
         result.dropped = dict(recorder.dropped)
+        result.bursts = dict(recorder.bursts)
+        result.inserted_bytes = dict(recorder.inserted_bytes)
         result.rotations = self.monitor.snapshot().rotations
+        result.interruptions = list(self._interruptions)
         return result
 
     def _open(self, instrument: Any, stack: contextlib.ExitStack) -> str:
@@ -383,6 +396,25 @@ class SessionRunner:
             if len(batch.host_time_ns):
                 return batches
         raise TimeoutError(f"encoder: no samples within {FIRST_DATA_TIMEOUT_S:.0f} s of opening")
+
+    def _reconnect(self, name: str, again: Callable[[], None], clock: SessionClock) -> Reconnect:
+        """A lost port is reopened by its path; the gap is two events and a line of the
+        summary."""
+        lost_at: list[float] = []
+
+        def on_lost(error: str) -> None:
+            lost_at.append(clock.now_s())
+            self._event(clock, "disconnected", {"instrument": name, "error": error})
+
+        def on_back(gap_host_s: float) -> None:
+            gap_s = gap_host_s * self.speed
+            self._event(clock, "reconnected", {"instrument": name, "gap_s": round(gap_s, 3)})
+            self._interruptions.append(
+                f"{name}: lost at {lost_at[-1]:.1f} s, reconnected {gap_s:.1f} s later"
+            )
+
+        timeout_s = self.config.safety.reconnect_timeout_s
+        return Reconnect(again, timeout_s, on_lost, on_back)
 
     def _mark(self, clock: SessionClock) -> Callable[[str], None]:
         def on_mark(text: str) -> None:
@@ -463,7 +495,7 @@ class SessionRunner:
                 self._switch_off(clock, "thermal budget used up: resting")
                 self._event(clock, "thermal_pause", {"rest_s": config.thermal.rest_s})
                 paused = True
-            else:
+            elif self._relay_watchable(clock):
                 self._check_relay_follows(clock)
             if wall - last_save >= BUDGET_SAVE_PERIOD_S:
                 self.budget.save()
@@ -474,6 +506,20 @@ class SessionRunner:
                 view.refresh()
                 last_view = wall
             time.sleep(LOOP_PERIOD_S)
+        return False
+
+    def _relay_watchable(self, clock: SessionClock) -> bool:
+        """Whether the encoder board (the relay signal) is there; while it is lost, the output
+        follows `safety.on_encoder_loss`, and goes back on when it returns."""
+        reader = self._encoder_reader
+        if reader is None or reader.connected:
+            if self._off_for_encoder_loss:
+                self._off_for_encoder_loss = False
+                self._switch_on(clock, resume=True, event="output_resumed")
+            return True
+        if self.config.safety.on_encoder_loss == "output_off" and not self._off_for_encoder_loss:
+            self._switch_off(clock, "encoder lost: the relay signal cannot be watched")
+            self._off_for_encoder_loss = True
         return False
 
     def _tick(self, view: LiveView) -> None:
@@ -529,7 +575,9 @@ class SessionRunner:
         else:
             guardian.finish()  # it switches the output off once more, then exits
 
-    def _switch_on(self, clock: SessionClock, resume: bool = False) -> None:
+    def _switch_on(
+        self, clock: SessionClock, resume: bool = False, event: str = "thermal_resume"
+    ) -> None:
         assert self._link is not None and self._guardian is not None
         self.budget.output_on()
         # The guardian's own limit: what the budget allows now (host seconds), plus slack.
@@ -542,7 +590,7 @@ class SessionRunner:
         self._output_on_at_s = self._output_on_at_s if resume else commanded_s
         self.monitor.mark_relay(commanded_s)
         self.status.set(output_on=True, phase="recording", origin_s=self._output_on_at_s)
-        self._event(clock, "thermal_resume" if resume else "output_on", time_ns=commanded_ns)
+        self._event(clock, event if resume else "output_on", time_ns=commanded_ns)
 
     def _switch_off(self, clock: SessionClock, why: str) -> list[str]:
         """Output off through every connection there is; returns which ones confirmed it."""
@@ -642,7 +690,7 @@ class SessionRunner:
         give_up = time.monotonic() + safety.off_retry_s
         last_retry = time.monotonic()
         while time.monotonic() < give_up:
-            if not encoder_reader.is_alive():
+            if not encoder_reader.is_alive() or not encoder_reader.connected:
                 return None
             snapshot = self.monitor.snapshot()
             seen_at_off = snapshot.relay_seen_at_mark_s

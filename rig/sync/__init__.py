@@ -14,6 +14,11 @@ Typical use in a session (per batch from a driver)::
                                        byte_time_s(115200))
     device_time_s, sync_ns = laser_clock.update(arrival, batch.dropped)
 
+A counter-less stream whose decoder lost count (noise replaced an unknown number of values,
+or the port was reopened): `SlotResync(period, laser_clock).update(index, receive_ns,
+resync)` reads the slots lost off the step in the receive-minus-device offset and returns the
+placed samples (what the session recorder does for the laser).
+
 Offline: `fit_clock(device_s, receive_ns)` and `fit_sample_clock(arrival_ns, rate)`.
 """
 

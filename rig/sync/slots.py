@@ -10,8 +10,11 @@ sent. So k is the step of the floor of the arrival times over the samples after 
 in slots; the floor of a short stretch sits a little high (few of its reads were prompt), so
 between breaks close together each count is bounded by the later, longer stretches too (the
 counts only grow along the stream). The samples after a break are held until `settle_s` of
-them have arrived (or `max_hold_s` has passed), then handed out with their slots; until the
-fit has a line, a break costs no slot."""
+them have arrived and the count is clear (the floor near a whole number of slots; on a busy
+host no read may be prompt for a while), or `max_hold_s` has passed, then handed out with
+their slots; until the fit has a line, a break costs no slot. The floor after a break is
+compared with the floor just before it, on the same line, so the line's offset cancels; its
+slope error does not (tens of ppm over the seconds held: a tenth of a slot at 2.5 kHz)."""
 
 from __future__ import annotations
 
@@ -34,6 +37,21 @@ class Settled:
     lost: np.ndarray  # int64, slots found empty just before each sample
 
 
+# A floor step this far from a whole number of slots is not decided yet (if more receive times
+# can come): a step's floor is measured to about a tenth of a slot when some reads were prompt.
+AMBIGUOUS_SLOTS = 0.25
+
+
+@dataclass(frozen=True)
+class _Plan:
+    index: np.ndarray
+    receive_ns: np.ndarray
+    bounds: list[int]  # [first, ...] of each stretch between breaks, then the end
+    base: np.ndarray  # slots as if no break lost any
+    steps: np.ndarray  # slots lost before each stretch, cumulative
+    clear: bool  # the last stretch's count is clear
+
+
 class SlotResync:
     def __init__(
         self,
@@ -41,7 +59,7 @@ class SlotResync:
         sync: OnlineClockSync,
         *,
         settle_s: float = 2.0,
-        max_hold_s: float = 6.0,
+        max_hold_s: float = 8.0,
     ) -> None:
         """`settle_s`, `max_hold_s`: receive-time spans (the unit of `receive_ns`, in s)."""
         if not (period_s > 0 and 0 < settle_s <= max_hold_s):
@@ -91,7 +109,7 @@ class SlotResync:
         last_break = int(np.flatnonzero(held_resync)[-1])
         settled_span = (held_receive[-1] - held_receive[last_break]) * 1e-9
         held_span = (held_receive[-1] - held_receive[0]) * 1e-9
-        if settled_span >= self.settle_s or held_span >= self.max_hold_s:
+        if held_span >= self.max_hold_s or (settled_span >= self.settle_s and self._plan().clear):
             out.extend(self.flush())
         return out
 
@@ -99,10 +117,17 @@ class SlotResync:
         """Place what is held with what is known now (the stream ended, or held too long)."""
         if not self._held:
             return []
+        plan = self._plan()
+        self._held = []
+        self.breaks += len(plan.bounds) - 1
+        shift = np.repeat(plan.steps, np.diff(plan.bounds))
+        return [self._finish(plan.index, plan.base + shift, plan.receive_ns)]
+
+    def _plan(self) -> _Plan:
+        """The slots of what is held, as far as the receive times tell now."""
         index, receive_ns, resync = (
             np.concatenate([part[k] for part in self._held]) for k in range(3)
         )
-        self._held = []
         starts = np.flatnonzero(resync)
         if starts[0] != 0:
             starts = np.concatenate([[0], starts])
@@ -114,6 +139,7 @@ class SlotResync:
             base[first:stop] = next_slot + index[first:stop] - index[first]
             next_slot = int(base[stop - 1]) + 1
         steps = np.zeros(len(bounds) - 1, dtype=np.int64)
+        clear = True
         if self.sync.ready and self._recent:
             step_ns = self.period_s * (1.0 + self.sync.skew_ppm * 1e-6) * 1e9
             floors = np.minimum.reduceat(
@@ -121,11 +147,14 @@ class SlotResync:
             )
             recent = np.array(self._recent)
             before = float(self._late_ns(recent[:, 0], recent[:, 1].astype(np.int64)).min())
-            counts = np.round((floors - before) / step_ns).astype(np.int64)
+            slots = (floors - before) / step_ns
+            counts = np.round(slots).astype(np.int64)
             # Each count is at most any later one (slots are only ever lost), never negative.
             steps = np.maximum(np.minimum.accumulate(counts[::-1])[::-1], 0)
-        self.breaks += len(bounds) - 1
-        return [self._finish(index, base + np.repeat(steps, np.diff(bounds)), receive_ns)]
+            # The last stretch's floor halfway between two counts: no read since the break
+            # was prompt enough to tell (a busy host); more receive times may.
+            clear = abs(slots[-1] - counts[-1]) <= AMBIGUOUS_SLOTS
+        return _Plan(index, receive_ns, bounds, base, steps, clear)
 
     def _late_ns(self, device_s: np.ndarray, receive_ns: np.ndarray) -> np.ndarray:
         """Receive time above the current line (the sync's transport delay taken out)."""

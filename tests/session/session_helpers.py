@@ -6,6 +6,7 @@ from __future__ import annotations
 import io
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -197,3 +198,35 @@ def true_rotations(data: SessionData, twin_truth: Any) -> int:
     sent = milliseconds(truth["device_time_s"][this_boot])
     theta = truth["theta"][this_boot][np.isin(sent, milliseconds(data.angle.device_time))]
     return len(passes_over_top(np.arange(len(theta)), theta, TOP_HYSTERESIS_RAD).times)
+
+
+def session_seconds(run: TwinRun, data: SessionData) -> Callable[[np.ndarray], np.ndarray]:
+    """Plant times → seconds of the recording's session clock."""
+    clock, plant_clock = run.runner.clock, run.twins.clock
+    assert clock is not None
+
+    def of(plant_s: np.ndarray) -> np.ndarray:
+        ns = clock.from_monotonic(plant_clock.monotonic_ns_of(np.asarray(plant_s, float)))
+        return (ns - data.start_time_ns) * 1e-9
+
+    return of
+
+
+def laser_rows(
+    data: SessionData, sent_digits: np.ndarray, sent_s: np.ndarray, before_s: float
+) -> np.ndarray:
+    """The row of what the sensor sent behind each recorded value, by its recorded slot from
+    the first: placed by the values recorded before `before_s` (the first one's time, then
+    a few rows either way, keeping the one where they all agree)."""
+    stream = data.displacement
+    assert stream is not None
+    period = 1 / 2500.0
+    slots = np.round((stream.device_time - stream.device_time[0]) / period).astype(np.int64)
+    nearest = int(np.argmin(np.abs(sent_s - stream.time[0])))
+    placing = (stream.flags == 0) & (stream.time < before_s)
+    for first in sorted(range(nearest - 50, nearest + 51), key=lambda r: abs(r - nearest)):
+        rows = first + slots
+        inside = first >= 0 and rows[-1] < len(sent_digits)
+        if inside and np.array_equal(sent_digits[rows][placing], stream.digits[placing]):
+            return rows
+    raise AssertionError("the recorded laser values are not the ones sent at their slots")

@@ -91,8 +91,13 @@ command_table = "{COMMAND_TABLE}"
     # With the output on (the lead-in warms the online fit up): the recorded times.
     alignment = twin_alignment(data, encoder_truth, truth.laser, session_ns, since_s=output_on)
     assert alignment.compared > 20_000
-    refit = twin_alignment(read_session(run.result.path, clock="refit"), encoder_truth,
-                           truth.laser, session_ns, since_s=output_on)
+    refit = twin_alignment(
+        read_session(run.result.path, clock="refit"),
+        encoder_truth,
+        truth.laser,
+        session_ns,
+        since_s=output_on,
+    )
     raw = twin_alignment(
         _with_receive_times(run.result.path), encoder_truth, truth.laser, session_ns, output_on
     )
@@ -110,8 +115,7 @@ def _failures(alignment: Alignment, refit: Alignment) -> list[str]:
     # (left in, the laser's alone would break this bound). What remains is the host's own
     # latency in reading the port, which no clock fit can see and which cancels between the
     # streams: 0.1-0.3 ms on a shared 2-core VM (a 1 ms select() overshoots by 0.12 ms there).
-    if any(abs(stream.median_ms) >= TARGET_MS for stream in (alignment.encoder,
-                                                               alignment.laser)):
+    if any(abs(stream.median_ms) >= TARGET_MS for stream in (alignment.encoder, alignment.laser)):
         failures.append(f"a stream's median: {alignment.summary()}")
     # The offline refit over the whole session (`rig info`, `read_session(clock="refit")`)
     # takes the same delays out and meets the target too.

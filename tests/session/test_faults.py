@@ -35,17 +35,22 @@ def fault_in(delay_plant_s: float, fault: Any) -> Any:
     return inject
 
 
+# A vanished port is reopened when it comes back (test_reconnect.py); one that stays away
+# longer than this is a lost instrument.
+NOT_BACK = "reconnect_timeout_s = 1.0"
+
+
 def test_lost_encoder_stops_the_session_with_the_data_kept(tmp_path: Path) -> None:
-    _, config = write_session(tmp_path, speed=SPEED, duration_s=30.0)
+    _, config = write_session(tmp_path, speed=SPEED, duration_s=30.0, extra=NOT_BACK)
     run = run_on_twins(config, after_output_on=fault_in(2.0, Unplug(device="encoder", at_s=0)))
     result = run.result
     assert not result.completed
-    assert any(f.startswith("encoder") for f in result.faults), result.faults
+    assert any(f.startswith("encoder") and "not back within 1 s" in f for f in result.faults)
     assert not run.twins.awg.snapshot().active.output_on
     assert result.output_off_confirmed is None  # no relay signal left to watch: said so
     data = read_session(result.path)
     assert assert_encoder_matches_truth(data, run.twins.truth()) == result.samples["encoder"] > 0
-    assert "fault" in event_kinds(data)
+    assert "fault" in event_kinds(data) and "disconnected" in event_kinds(data)
 
 
 def test_stuck_encoder_is_reported_and_stops_the_session(tmp_path: Path) -> None:
@@ -61,7 +66,7 @@ def test_stuck_encoder_is_reported_and_stops_the_session(tmp_path: Path) -> None
 
 
 def test_lost_laser_stops_the_session_with_the_data_kept(tmp_path: Path) -> None:
-    _, config = write_session(tmp_path, speed=SPEED, duration_s=30.0)
+    _, config = write_session(tmp_path, speed=SPEED, duration_s=30.0, extra=NOT_BACK)
     run = run_on_twins(config, after_output_on=fault_in(2.0, Unplug(device="laser", at_s=0)))
     result = run.result
     assert not result.completed

@@ -125,14 +125,18 @@ class LaserCapture:
 def read_laser_bytes(path: str | Path, settings: LaserSettings) -> LaserCapture:
     decoder = BinaryValueDecoder()
     data = Path(path).read_bytes()
-    values = decoder.feed(data + b"\x80\x00\x80")  # three pad bytes let the last value out
+    values = decoder.feed(data + b"\x80\x00" * 6)  # pad values let the last ones out
     keep = values.stream_end < len(data)
     digits = values.digits[keep]
     if len(digits) < 10:
         raise ValueError(f"{path}: fewer than 10 laser values in the binary format")
     flags = flags_of(digits, values.suspect[keep], settings.smr_first_valid,
                      settings.emr_last_valid)
-    return LaserCapture(values.sample_index[keep], digits, flags, values.dropped)
+    # A file has no receive times to tell how many values a stretch of junk replaced: its
+    # bytes are taken as the sensor's, two per value (right for bytes garbled, not added).
+    lost = values.junk_bytes[keep] // 2
+    index = values.sample_index[keep] + np.cumsum(lost)
+    return LaserCapture(index, digits, flags, int(lost.sum()))
 
 
 def _angle(capture: ArduinoCapture, time: np.ndarray, report: ImportReport) -> AngleStream:
