@@ -44,6 +44,7 @@ DIGITS_PER_FULL_SCALE = 16368
 MM_FACTOR = 1.02 / DIGITS_PER_FULL_SCALE  # 6.23167e-5 [1700 p.58]
 
 _ASCII_RECORD = 5  # characters before the CR
+GUARD = 2  # values between a good binary value and junk
 
 
 def digits_to_mm(digits: np.ndarray, measuring_range_mm: float) -> np.ndarray:
@@ -158,7 +159,7 @@ class BinaryValueDecoder:
             raise ValueError("max_step_digits must be >= 0 (0: no check) and min_run >= 1")
         self.max_step_digits = max_step_digits
         self.min_run = min_run
-        self._look = 2 * (min_run + 2)  # bytes after a value that decide it
+        self._look = 2 * (min_run + GUARD + 1)  # bytes after a value that decide it
         self._carry = b""
         self._carry_start = 0  # stream index of the carry's first byte
         self._decided = 0  # stream index up to which pair starts were decided
@@ -187,19 +188,19 @@ class BinaryValueDecoder:
         lone = ~trusted & (np.bincount(run)[run] == 1)
         isolated = np.zeros(len(starts), dtype=bool)
         isolated[1:-1] = lone[1:-1] & follows[:-1] & follows[1:]
-        before_ok = np.zeros(len(starts), dtype=bool)
-        before_ok[1:] = follows & trusted[:-1]
-        after_ok = np.zeros(len(starts), dtype=bool)
-        after_ok[:-1] = follows & trusted[1:]
+        # A link joins two trusted values back to back; a value is good with GUARD links on
+        # either side (noise next to an H byte can pass as its L, and a noise pair after it
+        # can stay in step): nearer to junk it is SUSPECT.
+        link = follows & trusted[:-1] & trusted[1:]
         position = self._carry_start + starts
-        if self._carry_start == 0:
-            before_ok |= position == 0  # the stream's first value has no byte before it
+        # The stream's first value has no bytes before it: nothing there to be junk.
+        at_start = self._carry_start == 0 and len(starts) > 0 and starts[0] == 0
+        padded = np.concatenate([np.full(GUARD, at_start), link, np.zeros(GUARD, dtype=bool)])
+        clean = np.lib.stride_tricks.sliding_window_view(padded, 2 * GUARD).all(axis=1)
         decide = (position >= self._decided) & (position < decide_to)
         keep = decide & trusted
         self.implausible += int(np.count_nonzero(decide & isolated))
-        values = self._sequence.values(
-            position[keep] + 1, digits[keep], ~(before_ok & after_ok)[keep]
-        )
+        values = self._sequence.values(position[keep] + 1, digits[keep], ~clean[keep])
         self._decided = decide_to
         # Keep context for the next bytes, cut at a pair's start (a lone L would look junk).
         keep_from = max(decide_to - self._look - self._carry_start, 0)

@@ -26,7 +26,7 @@ from tests.drivers.streams import chunks_at
 def test_manual_examples() -> None:
     assert encode_binary(np.array([2099])) == b"\x90\x33"  # [1700 p.61]
     assert encode_ascii(np.array([2099])) == b" 2099\r"
-    values = BinaryValueDecoder().feed(b"\x90\x33" + b"\x80\x00" * 5)
+    values = BinaryValueDecoder().feed(b"\x90\x33" + b"\x80\x00" * 6)
     assert values.digits[0] == 2099
     values = AsciiValueDecoder().feed(b"\r 2099\r    0\r")
     assert values.digits.tolist() == [2099]
@@ -71,7 +71,7 @@ values_strategy = st.lists(st.integers(0, 16383), min_size=1, max_size=200)
 @settings(max_examples=100, deadline=None)
 @given(values=values_strategy, cuts=st.lists(st.integers(0, 10**5), max_size=10))
 def test_binary_stream_round_trip_in_any_chunks(values: list[int], cuts: list[int]) -> None:
-    pad = b"\x80\x00" * 5  # the last value is held until five more are known
+    pad = b"\x80\x00" * 6  # the last value is held until six more are known
     data = encode_binary(np.array(values)) + pad
     got = collect(feed_each(BinaryValueDecoder(), chunks_at(data, cuts)))
     n = len(values)
@@ -119,11 +119,11 @@ def test_binary_single_byte_faults_never_yield_a_wrong_good_value(
         else:
             data[at] ^= 0x80
         applied += 1
-    data += b"\x80\x00" * 6
+    data += b"\x80\x00" * 7
     got = collect(feed_each(BinaryValueDecoder(), chunks_at(bytes(data), cuts)))
     good = got.digits[~got.suspect].tolist()
     # Every value handed out as good is the one sent, in order.
-    it = iter([*values, *[0] * 6])
+    it = iter([*values, *[0] * 7])
     assert all(any(v == sent for sent in it) for v in good)
     # Each fault leaves junk, and the value after it is marked: its place is not in the bytes.
     assert got.resync.sum() >= (applied > 0)
@@ -145,17 +145,22 @@ def test_noise_bursts_take_no_place_and_each_is_marked(seed: int, cuts: list[int
     apart: no good value that was not sent, and the value after each burst, only those,
     marked `resync`."""
     rng = np.random.default_rng(seed)
-    values = smooth_values(rng, 600)
+    values = np.concatenate([smooth_values(rng, 600), np.full(7, 8000)])  # the last 7 vouch
     data = bytearray(encode_binary(values))
+    origin = list(range(len(data)))  # each byte's place in the clean stream, -1 for noise
     count = int(rng.integers(1, 10))
     places = 40 * np.arange(1, count + 1) + rng.integers(-10, 11, count)
     for at in places[::-1].tolist():
-        data[at:at] = rng.integers(0, 256, int(rng.integers(1, 33)), dtype=np.uint8).tobytes()
-    data += encode_binary(values[-1:].repeat(6))
+        noise = rng.integers(0, 256, int(rng.integers(1, 33)), dtype=np.uint8).tobytes()
+        data[at:at] = noise
+        origin[at:at] = [-1] * len(noise)
     got = collect(feed_each(BinaryValueDecoder(max_step_digits=400), chunks_at(bytes(data), cuts)))
-    good = got.digits[~got.suspect].tolist()
-    it = iter([*values.tolist(), *[int(values[-1])] * 6])
-    assert all(any(v == sent for sent in it) for v in good)
+    # Every good value is two bytes the sensor sent for one value, and that value.
+    good = ~got.suspect
+    low = np.array(origin)[got.stream_end[good]]
+    high = np.array(origin)[got.stream_end[good] - 1]
+    assert (high >= 0).all() and (low == high + 1).all() and (high % 2 == 0).all()
+    np.testing.assert_array_equal(got.digits[good], values[high // 2])
     assert (got.resync == (got.junk_bytes > 0)).all()
     # Any insertion leaves at least one byte that pairs with nothing (or a pair out of step).
     assert got.resync.sum() == count
@@ -163,17 +168,17 @@ def test_noise_bursts_take_no_place_and_each_is_marked(seed: int, cuts: list[int
 
 def test_an_isolated_jump_is_taken_out_and_its_place_left_open() -> None:
     """A well-formed value the target cannot reach at this rate, between two that agree,
-    is no measurement: it is not handed out, its neighbours are suspect, and the value after
+    is no measurement: it is not handed out, two values either side are suspect, and the value after
     it is marked."""
     values = smooth_values(np.random.default_rng(4), 40)
     data = bytearray(encode_binary(values))
     data[40:40] = encode_binary(np.array([values[19] + 5000]))  # after value 19, well formed
-    data += encode_binary(values[-1:].repeat(6))
+    data += encode_binary(values[-1:].repeat(7))
     decoder = BinaryValueDecoder(max_step_digits=400)
     got = decoder.feed(bytes(data))
     assert decoder.implausible == 1
     assert got.digits[:40].tolist() == values.tolist()
-    assert np.flatnonzero(got.suspect[:40]).tolist() == [19, 20]
+    assert np.flatnonzero(got.suspect[:40]).tolist() == [18, 19, 20, 21]
     assert np.flatnonzero(got.resync).tolist() == [20] and got.junk_bytes.sum() == 2
 
 
@@ -215,10 +220,10 @@ def test_ascii_faults_never_yield_a_wrong_good_value(
         elif kind != "delete":
             records[k][at:at] = payload
     touched = {k for k, v in enumerate(values) if records[k] != b"%5d\r" % v}
-    data = b"\r" + b"".join(bytes(r) for r in records) + b"    1\r    2\r"
+    data = b"\r" + b"".join(bytes(r) for r in records) + b"    1\r    2\r    3\r"
     got = collect(feed_each(AsciiValueDecoder(), chunks_at(data, cuts)))
     good = got.digits[~got.suspect].tolist()
-    it = iter([*values, 1])
+    it = iter([*values, 1, 2])
     assert all(any(v == sent for sent in it) for v in good)
     if touched:
         assert got.resync.any()

@@ -125,7 +125,7 @@ class LaserCapture:
 def read_laser_bytes(path: str | Path, settings: LaserSettings) -> LaserCapture:
     decoder = BinaryValueDecoder()
     data = Path(path).read_bytes()
-    values = decoder.feed(data + b"\x80\x00" * 6)  # pad values let the last ones out
+    values = decoder.feed(data + b"\x80\x00" * 7)  # pad values let the last ones out
     keep = values.stream_end < len(data)
     digits = values.digits[keep]
     if len(digits) < 10:
