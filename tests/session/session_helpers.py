@@ -48,6 +48,24 @@ command_table = "{COMMAND_TABLE}"
 """
 
 
+def realtime_twins_toml(seed: int, protocol: str) -> str:
+    """Twins in real time (the slots a laser break took are read off receive times, which
+    faster twins would blur), a laser 300 ppm slow looking at the support within its range."""
+    return f"""
+seed = {seed}
+speed = 1.0
+[encoder]
+protocol = "{protocol}"
+magnet_zero_counts = {ENCODER_ZERO_12BIT}
+[laser]
+rest_distance_mm = 40.3
+boot_s = 0.3
+clock_error_ppm = -300.0
+[awg]
+command_table = "{COMMAND_TABLE}"
+"""
+
+
 def session_toml(
     folder: Path,
     *,

@@ -18,37 +18,21 @@ from rig.session.config import load_session_config
 from rig.session_data import SessionData
 from sim_devices.config import Garbage
 from tests.session.session_helpers import (
-    COMMAND_TABLE,
-    ENCODER_ZERO_12BIT,
     TwinRun,
     laser_rows,
+    realtime_twins_toml,
     run_on_twins,
     session_seconds,
     session_toml,
 )
 
-SPEED = 1.0  # real time: the slots a burst spans are read off receive times
 BURST_AT_S, BURST_FOR_S = 2.0, 1.0  # after output-on [plant s]
 SETTLED_AFTER_S = 2.0  # the times must be right again this long after the last burst
 BOUND_S = 1e-3
 
 
 def _session(tmp_path: Path, protocol: str) -> Path:
-    (tmp_path / "twins.toml").write_text(
-        f"""
-seed = 7
-speed = {SPEED}
-[encoder]
-protocol = "{protocol}"
-magnet_zero_counts = {ENCODER_ZERO_12BIT}
-[laser]
-rest_distance_mm = 40.3
-boot_s = 0.3
-clock_error_ppm = -300.0
-[awg]
-command_table = "{COMMAND_TABLE}"
-"""
-    )
+    (tmp_path / "twins.toml").write_text(realtime_twins_toml(7, protocol))
     text = session_toml(tmp_path, duration_s=6.5).replace(
         'protocol = "legacy-a7"', f'protocol = "{protocol}"'
     )
@@ -152,17 +136,26 @@ def _laser_garbage(tmp_path: Path) -> None:
     _assert_encoder_on_time(run, data, session_s, burst_end)
 
 
-def _encoder_garbage(tmp_path: Path) -> None:
-    run, burst_end = _run_with_garbage(tmp_path, "encoder", "rigenc-v1")
-    data = read_session(run.result.path)
+def _encoder_rows(run: TwinRun, data: SessionData) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The row of the board's truth (its last boot) behind each recorded sample, and that
+    truth; every recorded sample must be one the board sent."""
     truth = run.twins.truth()
     boot = truth.encoder["t_sample"] >= truth.encoder_boots[-1]
-    sent_us = np.round(truth.encoder["device_time_s"][boot] * 1e6).astype(np.int64)
+    sent = {name: values[boot] for name, values in truth.encoder.items()}
+    sent_us = np.round(sent["device_time_s"] * 1e6).astype(np.int64)
     assert data.angle is not None
     recorded_us = np.round(data.angle.device_time * 1e6).astype(np.int64)
     rows = np.searchsorted(sent_us, recorded_us)
     assert (sent_us[rows] == recorded_us).all(), "an encoder sample recorded that was not sent"
-    np.testing.assert_array_equal(truth.encoder["counts"][boot][rows], data.angle.counts)
+    return rows, sent
+
+
+def _encoder_garbage(tmp_path: Path) -> None:
+    run, burst_end = _run_with_garbage(tmp_path, "encoder", "rigenc-v1")
+    data = read_session(run.result.path)
+    rows, sent = _encoder_rows(run, data)
+    assert data.angle is not None
+    np.testing.assert_array_equal(sent["counts"][rows], data.angle.counts)
     missing = np.setdiff1d(np.arange(rows[0], rows[-1] + 1), rows)
     assert len(missing) > 0 and run.result.dropped["encoder"] == len(missing)
     inserted = run.twins.encoder.link.counters.inserted
@@ -179,13 +172,9 @@ def _assert_encoder_on_time(
     session_s: Callable[[np.ndarray], np.ndarray],
     burst_end: float,
 ) -> None:
-    truth = run.twins.truth()
-    boot = truth.encoder["t_sample"] >= truth.encoder_boots[-1]
-    sent_us = np.round(truth.encoder["device_time_s"][boot] * 1e6).astype(np.int64)
+    rows, sent = _encoder_rows(run, data)
     assert data.angle is not None
-    recorded_us = np.round(data.angle.device_time * 1e6).astype(np.int64)
-    rows = np.searchsorted(sent_us, recorded_us)
-    true_s = session_s(truth.encoder["t_sample"][boot][rows])
+    true_s = session_s(sent["t_sample"][rows])
     settled = true_s >= float(session_s(np.array([burst_end]))[0]) + SETTLED_AFTER_S
     assert settled.sum() > 2000
     error = np.abs(data.angle.time - true_s)[settled]

@@ -17,36 +17,21 @@ from rig.session.config import load_session_config
 from rig.session_data import SessionData
 from sim_devices.config import Unplug
 from tests.session.session_helpers import (
-    COMMAND_TABLE,
-    ENCODER_ZERO_12BIT,
     TwinRun,
     laser_rows,
+    realtime_twins_toml,
     run_on_twins,
     session_seconds,
     session_toml,
 )
 
-SPEED = 1.0
 UNPLUGS = {"encoder": 1.0, "laser": 5.0}  # plant s after output-on
 UNPLUG_S = 2.0
 IN_FLIGHT_S = 0.5  # values measured before the unplug that may not have been read yet [s]
 
 
 def _run(tmp_path: Path) -> tuple[TwinRun, dict[str, float]]:
-    (tmp_path / "twins.toml").write_text(
-        f"""
-seed = 11
-speed = {SPEED}
-[encoder]
-protocol = "rigenc-v1"
-magnet_zero_counts = {ENCODER_ZERO_12BIT}
-[laser]
-rest_distance_mm = 40.3
-boot_s = 0.3
-[awg]
-command_table = "{COMMAND_TABLE}"
-"""
-    )
+    (tmp_path / "twins.toml").write_text(realtime_twins_toml(11, "rigenc-v1"))
     text = session_toml(tmp_path, duration_s=10.0, extra="reconnect_timeout_s = 10.0")
     (tmp_path / "session.toml").write_text(
         text.replace('protocol = "legacy-a7"', 'protocol = "rigenc-v1"')

@@ -172,7 +172,9 @@ def test_isolated_glitches_and_lost_bytes_never_pass_as_good(output: str) -> Non
         assert counters.inserted > 30 and counters.dropped > 5  # both faults struck
         assert _good_values_are_true(rig, batches).all()
     flags = concat(batches, "flags")
-    assert sum(b.dropped for b in batches) > 0 and np.sum(flags == 3) > 0  # broken, suspect
+    # Junk seen (its slots are for the session's clock to settle), its neighbours suspect.
+    assert concat(batches, "junk_bytes").sum() > 0 and np.sum(flags == 3) > 0
+    assert (concat(batches, "resync") == (concat(batches, "junk_bytes") > 0)).all()
     assert np.mean(flags == 0) > 0.7
 
 
@@ -236,12 +238,13 @@ def test_a_power_cycle_mid_stream_loses_values_but_returns_no_bad_ones() -> None
         batches = read_for(rig, sensor.read, 1.0, rig.laser)
         sent = _sent(rig)
         assert rig.laser.link.counters.cut > 0  # it went down mid-value
-    # The boot's 440-byte info text is no values: the driver counts it broken, and the
-    # output continues after it by itself.
-    index = concat(batches, "sample_index")
-    gaps = np.flatnonzero(np.diff(index) >= 440)
-    assert len(gaps) == 1
-    split = int(gaps[0]) + 1
+    # The boot's 440-byte info text is no values: junk before the first value after it (how
+    # many slots went by is for the receive times to tell), and the output continues after it
+    # by itself.
+    junk = concat(batches, "junk_bytes")
+    gaps = np.flatnonzero(junk >= 400)  # 440 bytes, but for one that may pair with a value
+    assert len(gaps) == 1 and concat(batches, "resync")[gaps[0]]
+    split = int(gaps[0])
     assert _good_values_are_true(rig, batches, last=split).all()
     assert _good_values_are_true(rig, batches, first=split).all()
     after = concat(batches, "digits")[split:]
