@@ -242,7 +242,8 @@ def laser_rows(
     slots = np.round((stream.device_time - stream.device_time[0]) / period).astype(np.int64)
     nearest = int(np.argmin(np.abs(sent_s - stream.time[0])))
     placing = (stream.flags == 0) & (stream.time < before_s)
-    for first in sorted(range(nearest - 50, nearest + 51), key=lambda r: abs(r - nearest)):
+    # The first values are recorded while the online fit is young: 0.2 s either way.
+    for first in sorted(range(nearest - 500, nearest + 501), key=lambda r: abs(r - nearest)):
         rows = first + slots
         inside = first >= 0 and rows[-1] < len(sent_digits)
         if inside and np.array_equal(sent_digits[rows][placing], stream.digits[placing]):
