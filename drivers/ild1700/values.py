@@ -183,9 +183,10 @@ class BinaryValueDecoder:
             jump = np.abs(np.diff(digits)) > self.max_step_digits
             steady &= ~jump | error[:-1] | error[1:]
         run = np.concatenate([[0], np.cumsum(~steady)])  # run number of each pair
-        trusted = np.bincount(run)[run] >= self.min_run
+        run_length = np.bincount(run)[run]
+        trusted = run_length >= self.min_run
         # Isolated jumps: a lone value between two pairs that follow it, which agree.
-        lone = ~trusted & (np.bincount(run)[run] == 1)
+        lone = ~trusted & (run_length == 1)
         isolated = np.zeros(len(starts), dtype=bool)
         isolated[1:-1] = lone[1:-1] & follows[:-1] & follows[1:]
         # A link joins two trusted values back to back; a value is good with GUARD links on
@@ -196,7 +197,8 @@ class BinaryValueDecoder:
         # The stream's first value has no bytes before it: nothing there to be junk.
         at_start = self._carry_start == 0 and len(starts) > 0 and starts[0] == 0
         padded = np.concatenate([np.full(GUARD, at_start), link, np.zeros(GUARD, dtype=bool)])
-        clean = np.lib.stride_tricks.sliding_window_view(padded, 2 * GUARD).all(axis=1)
+        links = np.concatenate([[0], np.cumsum(padded)])
+        clean = links[2 * GUARD :] - links[: -2 * GUARD] == 2 * GUARD
         decide = (position >= self._decided) & (position < decide_to)
         keep = decide & trusted
         self.implausible += int(np.count_nonzero(decide & isolated))
