@@ -36,7 +36,10 @@ def _session(tmp_path: Path, protocol: str) -> Path:
     text = session_toml(tmp_path, duration_s=6.5).replace(
         'protocol = "legacy-a7"', f'protocol = "{protocol}"'
     )
-    (tmp_path / "session.toml").write_text(text.replace("lead_in_s = 0.5", "lead_in_s = 2.0"))
+    # The slots a burst took are read off the floor of the receive times against the laser's
+    # clock line; the line's slope is good to a few ppm after several seconds (a young one
+    # is tens of ppm off: over the seconds a burst is held, half a slot).
+    (tmp_path / "session.toml").write_text(text.replace("lead_in_s = 0.5", "lead_in_s = 6.0"))
     return tmp_path / "session.toml"
 
 
