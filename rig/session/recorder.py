@@ -305,8 +305,8 @@ class Recorder:
 
     def _end(self, detail: dict[str, Any]) -> None:
         self._release_held_laser()
-        if self._laser_slots is not None:
-            try:
+        if self._laser_slots is not None and not self.failed:
+            try:  # the laser values still waiting for their slots
                 self._write_placed(self._laser_slots.flush())
             except Exception as error:  # as in _write: say so, keep what is there
                 self.failed = True
