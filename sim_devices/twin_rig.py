@@ -8,7 +8,7 @@ from __future__ import annotations
 import shutil
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from types import TracebackType
 
@@ -22,6 +22,7 @@ from sim_devices.config import Fault, PlantConfig, TwinsConfig
 from sim_devices.faults import FaultSchedule
 from sim_devices.ild1700 import Ild1700Twin
 from sim_devices.plant import Plant, PlantTruth
+from sim_devices.serial_link import LinkCounters
 from sim_devices.supply import SupplyTwin
 from sim_devices.wavetek75 import GeneratorState, Wavetek75Twin
 
@@ -155,6 +156,10 @@ class TwinRig:
         for twin in (self.plant, self.encoder, self.laser, self.awg):
             if twin.error is not None:
                 raise TwinError(f"{type(twin).__name__} stopped: {twin.error!r}") from twin.error
+
+    def line_counters(self) -> dict[str, LinkCounters]:
+        """What each serial line did to the bytes: sent, dropped, inserted, cut, ..."""
+        return {twin.device: replace(twin.link.counters) for twin in (self.encoder, self.laser)}
 
     def truth(self) -> TwinTruth:
         return TwinTruth(

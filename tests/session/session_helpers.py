@@ -131,11 +131,11 @@ def flick(twins: Any) -> None:
 
 
 def keep_twins(holder: dict[str, Any]) -> Any:
-    """An `on_twins` for SessionRunner: the twins go in `holder["twins"]`, their truth and
-    generator state kept for after the session."""
+    """An `on_twins` for SessionRunner: the twins go in `holder["twins"]`, their truth,
+    generator state and line counters kept for after the session."""
 
     def on_twins(twins: Any) -> None:
-        twins.keep_at_close("truth", "awg.snapshot")
+        twins.keep_at_close("truth", "awg.snapshot", "line_counters")
         holder["twins"] = twins
 
     return on_twins
