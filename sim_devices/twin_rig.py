@@ -14,7 +14,7 @@ from types import TracebackType
 
 import numpy as np
 
-from rig.config.rig import RigConfig, load_rig_config
+from rig.config.rig import RigConfig
 from rig.model import RigModel
 from sim_devices.arduino import ArduinoTwin
 from sim_devices.clock import PlantClock
@@ -37,19 +37,12 @@ class TwinTruth:
 
 
 def plant_model(config: PlantConfig) -> RigModel:
-    """The simulated rig: its parameters, the supply overrides, then the added effects."""
-    from rig.identify.effects import parse_effect_spec  # the library is only needed here
+    """The simulated rig: its parameters and effects (an identified rig config's too), the
+    supply overrides, then the added effects."""
+    from rig.identify.effects.configured import load_rig, rig_model
 
-    rig = RigConfig() if config.rig_config is None else load_rig_config(config.rig_config)
-    model = RigModel.from_config(rig)
-    if config.supply_voltage_v is not None:
-        model = model.with_voltage(config.supply_voltage_v)
-    if config.mains_frequency_hz is not None:
-        model = model.with_values({"supply.frequency": config.mains_frequency_hz})
-    for spec in config.effects:
-        effect, values = parse_effect_spec(spec)
-        model = effect.apply(model, values)
-    return model
+    rig = RigConfig() if config.rig_config is None else load_rig(config.rig_config)
+    return rig_model(rig, config.supply_voltage_v, config.mains_frequency_hz, config.effects)
 
 
 class TwinError(RuntimeError):

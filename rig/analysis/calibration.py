@@ -25,6 +25,7 @@ from scipy.stats import qmc
 from rig.analysis.sweep import SweepPlan, cells_of, plan_tasks, run_sweep
 from rig.analysis.thesis_tables import THESIS_TABLES, score_map
 from rig.config.rig import RigConfig, load_rig_config
+from rig.config.writing import rig_config_toml
 
 FIT_ANGLES = (25.0, 45.0)
 HELD_OUT_ANGLE = 90.0
@@ -178,32 +179,6 @@ def _get(config: RigConfig, path: str) -> float:
     return float(getattr(getattr(config, section), name))
 
 
-def config_toml(config: RigConfig, header: str) -> str:
-    """RigConfig as TOML in the layout of configs/rig-*.toml (scalars, then one table per
-    section), loadable by load_rig_config."""
-    lines = [f"# {line}" for line in header.splitlines()]
-    data = config.model_dump()
-    sections = {k: v for k, v in data.items() if isinstance(v, dict)}
-    for key, value in data.items():
-        if key not in sections:
-            lines.append(f"{key} = {_toml_value(value)}")
-    for name, fields in sections.items():
-        lines.append("")
-        lines.append(f"[{name}]")
-        lines.extend(f"{key} = {_toml_value(value)}" for key, value in fields.items())
-    return "\n".join(lines) + "\n"
-
-
-def _toml_value(value: object) -> str:
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
 def write_calibrated_configs(result: CalibrationResult, directory: Path = Path("configs")) -> None:
     for angle in (*FIT_ANGLES, HELD_OUT_ANGLE):
         config = with_values(base_config(angle, directory), result.values)
@@ -215,7 +190,7 @@ def write_calibrated_configs(result: CalibrationResult, directory: Path = Path("
             f"{result.held_out_before:.3f} before, {result.held_out_after:.3f} after."
         )
         path = directory / f"calibrated-{angle:g}deg.toml"
-        path.write_text(config_toml(config, header), encoding="utf-8")
+        path.write_text(rig_config_toml(config, header), encoding="utf-8")
 
 
 def main() -> None:

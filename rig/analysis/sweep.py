@@ -80,10 +80,11 @@ def run_task(task: RunTask) -> RunOutcome:
     from rig.analysis.forcing import forcing_from_frequency
     from rig.analysis.regimes import classify
     from rig.analysis.series import series_from_arrays
-    from rig.model import RigModel, simulate
+    from rig.identify.effects.configured import rig_model
+    from rig.model import simulate
     from rig.waveforms import square
 
-    model = RigModel.from_config(RigConfig.model_validate(task.rig)).with_voltage(task.voltage)
+    model = rig_model(RigConfig.model_validate(task.rig), supply_voltage=task.voltage)
     waveform = square(task.frequency, duty=task.duty)
     result = simulate(
         model, waveform, task.duration, sample_rate=task.sample_rate, flick=task.flick

@@ -11,7 +11,7 @@ import typer
 from rig.commands._common import Force, console, refuse_existing_outputs, say
 
 REPORT_OUTPUTS = ("report.md", "report.json", "fit.png", "residual_*.png", "candidates.png",
-                  "free_run.png")
+                  "free_run.png", "rig.toml")
 # As rig.identify's EXPERIMENTS (a test checks), spelt here so the help needs no import.
 Experiment = Literal["free-decay", "free-vibration", "driven"]
 EXPERIMENT_HELP = "free-decay (support clamped), free-vibration (pendulums removed) or driven"
@@ -46,7 +46,9 @@ def identify(
     experiment: Annotated[Experiment, typer.Option(help=EXPERIMENT_HELP)],
     report: Annotated[Path, typer.Option(help="directory for report.md, report.json, plots")],
     rig: Annotated[Path | None, typer.Option(
-        help="rig config (TOML); leave out for the free decay of a plain pendulum")] = None,
+        help="rig config (TOML) to start from: configs/rig-*.toml, or the DIR/rig.toml of an "
+        "earlier identification (its values and effects kept); leave out for the free decay "
+        "of a plain pendulum")] = None,
     free: Annotated[list[str] | None, typer.Option(
         help="also fit this model parameter (repeatable), e.g. circuit.resistance")] = None,
     fix: Annotated[list[str] | None, typer.Option(
@@ -67,20 +69,22 @@ def identify(
 ) -> None:
     """Identify a model from sessions of one experiment and write DIR/report.md and
     DIR/report.json (parameters with standard errors, effects added, errors before and
-    after on fit and held-out data, what is left unexplained)."""
+    after on fit and held-out data, what is left unexplained) and DIR/rig.toml (the
+    identified model as a rig config, for rig simulate, rig sweep, the twins and the next
+    identification's --rig); --force to replace those of an earlier run."""
     from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
     from rig.config.loading import load_toml_config
-    from rig.config.rig import load_rig_config
     from rig.identify import IdentifySettings, write_report
     from rig.identify import identify as identify_sessions
+    from rig.identify.effects.configured import load_rig
     from rig.recording import read_session
     from rig.recording.reader import ClockChoice
 
     if clock not in get_args(ClockChoice):
         raise ValueError(f"--clock must be one of {get_args(ClockChoice)}, got {clock!r}")
     refuse_existing_outputs(report, REPORT_OUTPUTS, force)
-    config = load_rig_config(rig) if rig is not None else None
+    config = load_rig(rig) if rig is not None else None
     chosen = load_toml_config(settings, IdentifySettings) if settings else IdentifySettings()
     loaded = []
     for path, name in zip(sessions, session_names(sessions), strict=True):
@@ -94,7 +98,7 @@ def identify(
             loaded, experiment, config, chosen, tuple(free or ()), tuple(fix or ()),
             _values(set_value or []), point_rate,
             progress=lambda message: progress.update(task, description=message))
-    document = write_report(result, report)
+    document = write_report(result, report, rig)
     added = ", ".join(e["name"] for e in document["effects_added"]) or "none"
     say(f"effects added: {added}; stopped because {document['stop_reason']}")
     for split in ("fit", "heldout"):
@@ -108,4 +112,6 @@ def identify(
                         if k.endswith(("_rms_rad", "_rms_m")) and k in free_before)
     say(f"free run: {figures} over {free_after['horizon_s']:.3g} s of "
         f"{free_after['span_s']:.3g} s")
-    say(f"wrote {report / 'report.md'} and {report / 'report.json'}")
+    written = document["rig_config"]["path"]
+    say(f"wrote {report / 'report.md'} and {report / 'report.json'}"
+        + (f"; the identified rig config: {report / written}" if written else ""))

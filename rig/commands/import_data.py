@@ -61,12 +61,12 @@ def legacy(
             raise FileNotFoundError(f"{path}: no such file")
     refuse_existing_file(out, force)
     from drivers.ild1700 import ILD1700Config, load_ild1700_config
-    from rig.config.rig import load_rig_config
+    from rig.identify.effects.configured import load_rig
     from rig.identify.imports import LaserSettings, import_legacy
     from rig.recording import write_session
     from rig.waveforms import read_point_file
 
-    config = load_rig_config(rig)
+    config = load_rig(rig)
     if laser_direction not in (1, -1):
         raise ValueError("--laser-direction must be 1 or -1")
     if waveform is not None and point_rate is None:

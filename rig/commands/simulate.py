@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Literal
 
@@ -11,6 +12,7 @@ import typer
 from rig.commands._common import Force, console, refuse_existing_outputs, say
 
 if TYPE_CHECKING:
+    from rig.config.rig import RigConfig
     from rig.identify.session_prediction import SessionPrediction
     from rig.session_data import SessionData
     from rig.waveforms import SwitchingWaveform
@@ -19,7 +21,9 @@ SIMULATION_OUTPUTS = ("simulation.npz", "session.mcap", "simulation.png", "summa
 
 
 def simulate_command(
-    config: Annotated[Path, typer.Option(help="rig config TOML, e.g. configs/rig-45deg.toml")],
+    config: Annotated[Path, typer.Option(
+        help="rig config TOML, e.g. configs/rig-45deg.toml or the DIR/rig.toml `rig identify` "
+        "wrote (its effects included)")],
     waveform: Annotated[
         str,
         typer.Option(
@@ -61,15 +65,15 @@ def simulate_command(
     replace those of an earlier run in OUT)."""
     import numpy as np
 
-    from rig.config.rig import load_rig_config
-    from rig.model import RigModel, simulate
+    from rig.identify.effects.configured import load_rig, rig_model
+    from rig.model import simulate
     from rig.model.plots import plot_time_histories
     from rig.recording import write_session
     from rig.session_data import from_simulation
     from rig.waveforms import parse_waveform_spec
 
     refuse_existing_outputs(out, SIMULATION_OUTPUTS, force)
-    model = RigModel.from_config(load_rig_config(config))
+    rig_config = load_rig(config)
     prediction = recorded = None
     if session is not None:
         recorded, switching, prediction = _session_plan(session, after_on)
@@ -77,15 +81,14 @@ def simulate_command(
         waveform = f"{switching.label} (from {session.name})"
         if voltage is None and "supply_voltage_v" in recorded.metadata:
             voltage = float(recorded.metadata["supply_voltage_v"])
-    if voltage is not None:
-        model = model.with_voltage(voltage)
-    for spec in effect or []:
-        from rig.identify.effects import parse_effect_spec
-
-        chosen, values = parse_effect_spec(spec)
-        model = chosen.apply(model, values)
+    model = rig_model(rig_config, voltage, effects=effect or ())
     if prediction is None:
         switching = parse_waveform_spec(waveform).build()
+    elif session is not None and (own := _identified_supply(rig_config, session)):
+        # The session's own mains as the identification found it (phase at its t = 0).
+        model = model.with_values({"supply.frequency": own["supply.frequency"]})
+        phase = own["supply.phase"] + 2 * math.pi * own["supply.frequency"] * prediction.start_s
+        model = model.with_values({"supply.phase": math.remainder(phase, 2 * math.pi)})
     else:
         model = prediction.model(model)
         if prediction.mains_phase_at_on_rad is None:
@@ -160,6 +163,19 @@ def simulate_command(
             f"{session}: the model predicts {turns:+.1f} net turns, the encoder measured "
             f"{prediction.measured_turns:+.1f}")
     say(f"wrote {out}/simulation.npz, session.mcap, simulation.png, summary.json")
+
+
+def _identified_supply(config: RigConfig, session: Path) -> dict[str, float]:
+    """The mains phase (at the session's t = 0) and frequency the identification that wrote
+    `config` fitted for this session (named by its file's stem), if it did."""
+    identified = config.identification
+    if identified is None:
+        return {}
+    names = ("supply.phase", "supply.frequency")
+    entries = [identified.session_values.get(f"{name}[{session.stem}]") for name in names]
+    if any(entry is None for entry in entries):
+        return {}
+    return {name: entry.value for name, entry in zip(names, entries, strict=True) if entry}
 
 
 def _session_plan(

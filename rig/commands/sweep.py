@@ -87,7 +87,7 @@ def sweep(
     )
     from rig.analysis.thesis_tables import THESIS_TABLES, score_map, tables_from_map
     from rig.config.loading import load_toml_config
-    from rig.config.rig import load_rig_config
+    from rig.identify.effects.configured import load_rig
 
     if reference is not None and not compare:
         raise ValueError("--reference is what --compare scores against: give --compare too")
@@ -115,7 +115,7 @@ def sweep(
         chosen = SweepPlan.model_validate(
             {**chosen.model_dump(), **{k: v for k, v in overrides.items() if v is not None}}
         )
-        rigs = [load_rig_config(path) for path in (rig or DEFAULT_RIGS)]
+        rigs = [load_rig(path) for path in (rig or DEFAULT_RIGS)]
         tasks = plan_tasks(rigs, chosen)
         with Progress(console=console, transient=True) as bar:
             job = bar.add_task(f"{len(tasks)} runs", total=len(tasks))

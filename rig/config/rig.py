@@ -2,7 +2,13 @@
 
 All values are SI (kg, m, s, N, H, Ω, V) except the subtended angle, which the lab quotes in
 degrees and is named so. Every field says where its default comes from and how sure it is;
-`uncertain=True` in a field's extra marks the values the identification work must settle."""
+`uncertain=True` in a field's extra marks the values the identification work must settle.
+
+A config may also carry effects beyond model.md (`[[effects]]`: a name from the effect
+library, `rig/identify/README.md`, and its parameters) and, when `rig identify` wrote it,
+where each fitted value came from (`[identification]`). The effect names and their
+parameters' bounds are checked where the model is built (`rig.identify.effects.configured`):
+this package may not import the library."""
 
 from __future__ import annotations
 
@@ -97,6 +103,63 @@ class Stop(StrictModel):
     )
 
 
+class EffectConfig(StrictModel):
+    """One effect of the library added to the model, in the order given."""
+
+    name: str = Field(description="the effect's stable name, e.g. magnetic_saturation")
+    parameters: dict[str, float] = Field(
+        default_factory=dict,
+        description="its own parameters by local name (e.g. saturation); those left out take "
+        "the library's defaults",
+    )
+
+
+class Fitted(StrictModel):
+    """Where an identified value came from."""
+
+    stderr: float = Field(ge=0, description="its standard error, in its unit")
+    unit: str = ""
+    step: int = Field(ge=1, description="the identification step that set it (steps, from 1)")
+    experiment: str = Field(description="free-decay, free-vibration or driven")
+    sessions: tuple[str, ...] = Field(description="the sessions it was fitted to")
+
+
+class SessionValue(StrictModel):
+    """A value each session has its own of (a mains phase, a sensor zero): not the rig's,
+    kept so that a session can be simulated as it ran."""
+
+    value: float
+    stderr: float = Field(ge=0)
+    unit: str = ""
+    step: int = Field(ge=1)
+
+
+class IdentificationStep(StrictModel):
+    """One `rig identify` run that wrote or updated this config."""
+
+    experiment: str
+    sessions: tuple[str, ...]
+    report: str = Field(description="its report.json, relative to this file")
+    started_from: str = Field(description="the rig config it started from")
+    effects_added: tuple[str, ...] = ()
+    changed: tuple[str, ...] = Field((), description="the fields it fitted")
+
+
+class Identification(StrictModel):
+    """Written by `rig identify --report DIR` into DIR/rig.toml: which step fitted which
+    value, with its standard error. A field is named as in this file (`solenoid.a`,
+    `friction.c_theta`), an effect's parameter as `effects.NAME.PARAMETER`. The fields in
+    `not_informed` no step could tell: they are as in the config the first step started
+    from."""
+
+    steps: tuple[IdentificationStep, ...] = ()
+    fitted: dict[str, Fitted] = Field(default_factory=dict)
+    not_informed: tuple[str, ...] = ()
+    session_values: dict[str, SessionValue] = Field(
+        default_factory=dict, description="by name[session], e.g. supply.phase[5V]"
+    )
+
+
 class RigConfig(StrictModel):
     """A whole rig set-up. Sections may be omitted; omitted values take the thesis defaults."""
 
@@ -108,6 +171,12 @@ class RigConfig(StrictModel):
     solenoid: Solenoid = Solenoid()
     circuit: Circuit = Circuit()
     stop: Stop = Stop()
+    effects: tuple[EffectConfig, ...] = Field(
+        (), description="effects of the library beyond model.md, applied in this order"
+    )
+    identification: Identification | None = Field(
+        None, description="where the values came from, when rig identify wrote this file"
+    )
 
 
 def load_rig_config(path: str | Path) -> RigConfig:

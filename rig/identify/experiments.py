@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rig.config.rig import RigConfig
+from rig.identify.effects.configured import config_effects, rig_model
 from rig.model import RigModel, Tolerances
 
 STATE_INDICES = {"free-decay": (2, 3), "free-vibration": (0, 1), "driven": (0, 1, 2, 3)}
@@ -117,10 +118,11 @@ class Setup:
     window_s: float
     tolerances: Tolerances
     plain: PlainPendulum | None = None
+    effects: tuple[str, ...] = ()  # the config's effects (an earlier identification's), in order
 
 
 def base_model(experiment: str, config: RigConfig) -> RigModel:
-    model = RigModel.from_config(config)
+    model = rig_model(config)
     if experiment == "free-decay":
         return model.clamped("support")
     if experiment == "free-vibration":
@@ -147,7 +149,7 @@ def make_setup(experiment: str, config: RigConfig | None, window_s: float,
         chosen = PLAIN_FREE
     else:
         model = base_model(experiment, config)
-        chosen = DEFAULT_FREE[experiment]
+        chosen = (*DEFAULT_FREE[experiment], *informed_effect_parameters(experiment, config))
     if values:
         model = model.with_values(values)
     own = PER_SESSION[experiment] if plain is None else ()
@@ -158,5 +160,13 @@ def make_setup(experiment: str, config: RigConfig | None, window_s: float,
     if unknown:
         raise ValueError(f"cannot fit {unknown}: not parameters of the {experiment} model")
     tolerances = DRIVEN_TOLERANCES if experiment == "driven" else FREE_TOLERANCES
+    effects = () if config is None else tuple(e.name for e in config.effects)
     return Setup(experiment, model, names, per_session, SIGNALS[experiment],
-                 STATE_INDICES[experiment], window_s, tolerances, plain)
+                 STATE_INDICES[experiment], window_s, tolerances, plain, effects)
+
+
+def informed_effect_parameters(experiment: str, config: RigConfig) -> tuple[str, ...]:
+    """The parameters of the config's effects (from an earlier identification) that this
+    experiment can tell: an effect's own parameters are fitted again where it can show."""
+    return tuple(effect.qualified(p.name) for effect, _ in config_effects(config)
+                 if experiment in effect.experiments for p in effect.own_parameters)

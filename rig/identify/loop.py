@@ -84,6 +84,9 @@ class Stage:
     errors: dict[str, dict[str, object]]
     analyses: dict[str, Analysis]
     free_runs: list[FreeRun] = field(default_factory=list)  # over held-out stretches
+    # The own values (sensor zeros, mains phase) of the sessions held out whole, fitted with
+    # their windows' states: `FitResult.table()` entries.
+    heldout_sessions: dict[str, dict[str, float | str]] = field(default_factory=dict)
 
     def with_free_run(self, study: Study) -> Stage:
         """This stage with its free-run validation (`metrics.free_runs`) over the held-out
@@ -144,6 +147,7 @@ class Identification:
     seconds: float
     settings: IdentifySettings
     final_model: RigModel = field(repr=False, default=None)  # type: ignore[assignment]
+    config: RigConfig | None = None  # the rig config it started from (None: a plain pendulum)
 
 
 class Identifier:
@@ -169,7 +173,9 @@ class Identifier:
             held = study.problem.fit(heldout_point, held_own, study.heldout_windows,
                                      STATE_ITERATIONS)
             heldout_point, heldout_residuals = held.point, held.residuals
+            heldout_sessions = held.table()
         else:
+            heldout_sessions = {}
             heldout_point, heldout_residuals = study.problem.fit_states(
                 heldout_point, study.heldout_windows, STATE_ITERATIONS)
         errors: dict[str, dict[str, object]] = {
@@ -179,7 +185,8 @@ class Identifier:
         }
         signals = collect(study, fit.point, fit.which)
         analyses = {name: analyse(s) for name, s in signals.items()}
-        return Stage(fit, effects, heldout_point, heldout_residuals, errors, analyses)
+        return Stage(fit, effects, heldout_point, heldout_residuals, errors, analyses,
+                     heldout_sessions=heldout_sessions)
 
     def fit(self, point: Point, params: ParameterVector, what: str,
             iterations: int | None = None) -> FitResult:
@@ -524,4 +531,6 @@ def identify(
     settings = settings or IdentifySettings()
     study, point = build_study(sessions, experiment, config, settings, free, fixed, values,
                                point_rate)
-    return Identifier(study, settings, progress).run(point)
+    result = Identifier(study, settings, progress).run(point)
+    result.config = config
+    return result

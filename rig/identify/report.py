@@ -326,6 +326,29 @@ def _free_run_lines(document: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _rig_config_lines(entry: dict[str, Any] | None) -> list[str]:
+    if not entry:
+        return []
+    if entry["path"] is None:
+        return ["", "## The identified rig config", "", f"None written: {entry['why']}."]
+    lines = ["", "## The identified rig config", "",
+             f"`{entry['path']}` (step {entry['step']}, started from "
+             f"`{entry['started_from']}`): what this step changed:", "",
+             "| field | before | after | standard error |", "|---|---|---|---|"]
+    for field, change in entry["changed"].items():
+        before = "–" if change["before"] is None else _fmt(change["before"])
+        lines.append(f"| {field} | {before} | "
+                     f"{_fmt_estimate(change['after'], change['stderr'])} | "
+                     f"{_fmt(change['stderr'])} |")
+    earlier = entry["steps"][:-1]
+    for number, step in enumerate(earlier, start=1):
+        lines.append(f"\nStep {number} ({step['experiment']}: {', '.join(step['sessions'])}; "
+                     f"{step['report']}) changed {', '.join(step['changed']) or 'nothing'}.")
+    lines += ["", f"Not informed by any step (as in the config the first started from): "
+              f"{', '.join(entry['not_informed'])}."]
+    return lines
+
+
 def markdown(document: dict[str, Any], plots: list[Path]) -> str:
     lines = [f"# Identification report: {document['experiment']}", ""]
     lines += [f"Model: {document['model']}. Sessions: {', '.join(document['sessions'])}.",
@@ -362,6 +385,7 @@ def markdown(document: dict[str, Any], plots: list[Path]) -> str:
         for name, entry in effect["parameters"].items():
             lines.append(f"  - {name} = {_fmt_estimate(entry['value'], entry['stderr'])} ± "
                          f"{_fmt(entry['stderr'])} {entry['unit']}")
+    lines += _rig_config_lines(document.get("rig_config"))
     lines += ["", "## The loop", ""]
     for number, round_ in enumerate(document["rounds"], start=1):
         lines += [f"### Round {number} ({round_['seconds']:.1f} s)", "",
@@ -398,14 +422,34 @@ def markdown(document: dict[str, Any], plots: list[Path]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_report(result: Identification, directory: str | Path) -> dict[str, Any]:
-    """Write report.json, report.md and the plots into `directory`; return the document."""
+def _rig_config_entry(result: Identification, directory: Path,
+                      started_from: Path | None) -> dict[str, Any]:
+    """Write DIR/rig.toml (`identified`) and say in the report what it holds and what this
+    step changed."""
+    from rig.identify.identified import FILE_NAME, write_identified_config
+
+    if result.config is None:
+        return {"path": None, "why": "a plain pendulum (no --rig) has no rig config"}
+    written = write_identified_config(result, directory, started_from)
+    identification = written.identification
+    return {"path": FILE_NAME, "started_from": identification.steps[-1].started_from,
+            "step": len(identification.steps), "changed": written.changed,
+            "not_informed": list(identification.not_informed),
+            "steps": [s.model_dump() for s in identification.steps]}
+
+
+def write_report(result: Identification, directory: str | Path,
+                 started_from: Path | None = None) -> dict[str, Any]:
+    """Write report.json, report.md, the plots and rig.toml (the identified model as a rig
+    config) into `directory`; `started_from`: the rig config file the identification
+    started from. Returns the document."""
     import matplotlib
 
     matplotlib.use("Agg")
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     document = report_document(result)
+    document["rig_config"] = _rig_config_entry(result, directory, started_from)
     plots = [_plot_fit(result, directory), *_plot_residuals(result, directory)]
     free_run = _plot_free_run(result, directory)
     if free_run is not None:

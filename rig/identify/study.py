@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rig.config.rig import RigConfig
-from rig.identify.effects import Effect, SignalRanges, effects_for, is_dynamics
+from rig.identify.effects import LIBRARY, Effect, SignalRanges, effects_for, is_dynamics
 from rig.identify.evaluation import OFFSET_COLUMN, STATE_OF_SIGNAL, Evaluator, Point
 from rig.identify.experiments import Setup, make_setup, session_step
 from rig.identify.fitting import (
@@ -207,9 +207,13 @@ def build_study(
     windows = make_windows(runs, plan.length, experiment == "driven", plan)
     holdout = assign_holdout(windows, len(runs), settings.holdout, settings.holdout_every)
     ranges = _ranges(runs, offsets)
-    candidates = effects_for(experiment)
-    generic = effects_for(experiment, generic=True)
+    # The config's effects (an earlier identification's) are in the model already.
+    candidates = tuple(e for e in effects_for(experiment) if e.name not in setup.effects)
+    generic = tuple(e for e in effects_for(experiment, generic=True)
+                    if e.name not in setup.effects)
     superset, ties = superset_model(model, (*candidates, *generic), ranges)
+    ties.update({LIBRARY[name].qualified(k): v for name in setup.effects
+                 for k, v in LIBRARY[name].ties.items()})
     sigma = {s: max(run.signals[s].floor for run in runs) for s in signals}
     evaluator = Evaluator(runs, windows, signals, setup.tolerances, sigma, ties)
     problem = Problem(evaluator, setup.state_indices)

@@ -52,6 +52,40 @@ CORE_PARAMETERS: dict[str, Parameter] = {
 }
 
 
+# Where each model value is set in a rig config, as the config's dotted field: the inverse of
+# `RigModel.from_config` (and of `standard_terms`), for writing a fitted model back as a
+# config. The supply's phase is each session's own and has no field.
+CONFIG_FIELDS: dict[str, str] = {
+    **{f"pendulums.{n}": f"pendulums.{n}" for n in ("m1", "m2", "l1", "l2", "j1", "j2")},
+    "pendulums.subtended_angle": "pendulums.subtended_angle_deg",
+    "support.mass_support": "support.mass_support",
+    "support.mass_conductor": "support.mass_conductor",
+    "gravity.g": "gravity",
+    "coulomb.sigma_theta": "friction.sigma_theta",
+    "coulomb.sigma_y": "friction.sigma_y",
+    **{f"stop.{n}": f"stop.{n}" for n in ("position", "stiffness", "damping")},
+    "spring.stiffness": "support.stiffness",
+    "viscous_y.c": "friction.c_y",
+    "viscous_theta.c": "friction.c_theta",
+    **{f"solenoid.{n}": f"solenoid.{n}" for n in ("l0", "a", "b", "gap_at_rest")},
+    "circuit.resistance": "circuit.resistance",
+    "supply.voltage": "circuit.supply_voltage",
+    "supply.frequency": "circuit.mains_frequency",
+}
+DEGREES = {"pendulums.subtended_angle"}  # model values in radians that a config has in degrees
+
+
+def config_with_values(config: RigConfig, values: Mapping[str, float]) -> RigConfig:
+    """`config` with the model values `values` (by model name, e.g. `viscous_theta.c`)
+    written into their fields (`CONFIG_FIELDS`), validated as a file would be."""
+    data = config.model_dump()
+    for name, value in values.items():
+        section, _, field_name = CONFIG_FIELDS[name].rpartition(".")
+        converted = math.degrees(value) if name in DEGREES else float(value)
+        (data[section] if section else data)[field_name] = converted
+    return RigConfig.model_validate(data)
+
+
 @dataclass(frozen=True)
 class RigModel:
     terms: tuple[Term, ...]

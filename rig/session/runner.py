@@ -111,8 +111,6 @@ def _supply_metadata(config: SessionConfig) -> dict[str, str]:
     voltages needs it per session): the twins' plant's, or the rig config's (on the real rig
     the experimenter sets the supply to it). On the twins also the effects their plant
     carries, so a recording says what it was made with."""
-    from rig.model import RigModel
-
     if config.uses_twins and config.twins_config is not None:
         from sim_devices.twin_rig import plant_model
 
@@ -124,9 +122,9 @@ def _supply_metadata(config: SessionConfig) -> dict[str, str]:
         return metadata
     if config.rig_config is None:
         return {}
-    from rig.config.rig import load_rig_config
+    from rig.identify.effects.configured import load_rig, rig_model
 
-    model = RigModel.from_config(load_rig_config(config.rig_config))
+    model = rig_model(load_rig(config.rig_config))
     return {"supply_voltage_v": repr(model.values["supply.voltage"])}
 
 

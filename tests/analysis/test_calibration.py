@@ -6,8 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from rig.analysis.calibration import SPACE, Dimension, config_toml, with_values
+from rig.analysis.calibration import SPACE, Dimension, with_values
 from rig.config.rig import RigConfig, load_rig_config
+from rig.config.writing import rig_config_toml
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
@@ -26,7 +27,7 @@ def test_config_toml_round_trips(tmp_path: Path) -> None:
         RigConfig(), {"stop.position": 0.0123, "pendulums.subtended_angle_deg": 90}
     )
     path = tmp_path / "rig.toml"
-    path.write_text(config_toml(edited, "a header\nof two lines"), encoding="utf-8")
+    path.write_text(rig_config_toml(edited, "a header\nof two lines"), encoding="utf-8")
     assert load_rig_config(path) == edited
 
 

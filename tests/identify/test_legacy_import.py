@@ -18,9 +18,9 @@ import pytest
 from click.testing import Result
 from typer.testing import CliRunner
 
-from rig.analysis.calibration import config_toml
 from rig.cli import app
 from rig.config.rig import RigConfig
+from rig.config.writing import rig_config_toml
 from rig.identify import LIBRARY
 from rig.recording import read_session
 from rig.session_data import SessionData
@@ -56,7 +56,7 @@ def _cli(*args: object) -> Result:
 
 def _rig_file(directory: Path, config: RigConfig) -> Path:
     path = directory / "rig.toml"
-    path.write_text(config_toml(config, "a test rig"), encoding="utf-8")
+    path.write_text(rig_config_toml(config, "a test rig"), encoding="utf-8")
     return path
 
 
