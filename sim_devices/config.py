@@ -40,8 +40,9 @@ class Flick(StrictModel):
 class PlantConfig(StrictModel):
     rig_config: Path | None = Field(
         None,
-        description="rig parameters TOML (relative paths are taken from the twins file's folder);"
-        " none: the RigConfig defaults",
+        description="rig parameters TOML, its [[effects]] included (configs/rig-*.toml or the"
+        " DIR/rig.toml rig identify wrote; relative paths are taken from the twins file's"
+        " folder); none: the RigConfig defaults",
     )
     supply_voltage_v: float | None = Field(
         None, ge=0, le=60, description="override of the supply amplitude Vs [V]"

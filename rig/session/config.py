@@ -124,7 +124,8 @@ class SessionConfig(StrictModel):
     operator: str = Field("", description="who runs the session")
     notes: str = Field("", description="the operator's notes, kept in the recording")
     rig_config: Path | None = Field(
-        None, description="the rig's parameters (configs/rig-*.toml); kept with the recording"
+        None, description="the rig's parameters (configs/rig-*.toml, or the DIR/rig.toml "
+        "rig identify wrote); kept with the recording"
     )
     duration_s: float = Field(
         gt=0, le=86_400, description="recording time from output-on [session s]"

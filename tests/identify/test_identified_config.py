@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import math
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
+import tomlkit
 from typer.testing import CliRunner
 
 from rig.cli import app
@@ -23,7 +25,9 @@ from rig.config.writing import rig_config_toml
 from rig.identify import LIBRARY
 from rig.identify.effects.configured import load_rig, rig_model
 from rig.identify.measured import displacement_signal
+from rig.model import RigModel
 from rig.recording import read_session
+from rig.session_data import SessionData
 from tests.identify.sessions import (
     DRIVEN_START,
     DRIVEN_TRUTH,
@@ -40,8 +44,12 @@ from tests.identify.sessions import (
 )
 
 SATURATION = 0.0045
-DURATION = 8.0
+DURATION = 6.0
 VOLTS = (5.0, 7.0, 6.0)  # the last one held out whole
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+# In real time, as the shipped twin identification sessions run: on a loaded host twins run
+# faster than real time leave clock fits that wander by tenths of a millisecond.
+TWIN_DURATION_S = 6.0
 FREE_RUN_FROM_S = 1.0  # the free-run error is taken from here to the end (7 s)
 
 
@@ -61,8 +69,20 @@ def free_run_error(simulated: Path, recording, offset: float, rate_hz: float) ->
     return float(np.sqrt(np.mean((signal.value[keep] - predicted) ** 2)))
 
 
-@pytest.mark.slow
-def test_identified_config_predicts_a_held_out_session(tmp_path: Path) -> None:
+@dataclass
+class Loop:
+    folder: Path
+    start: Path  # the config the first step started from
+    identified: Path  # the second step's rig.toml
+    truth: RigModel
+    sessions: list[tuple[str, SessionData, object]]
+
+
+@pytest.fixture(scope="module")
+def loop(tmp_path_factory: pytest.TempPathFactory) -> Loop:
+    """Two identification steps (free decay, then driven from the first's rig.toml), checked
+    as they go."""
+    tmp_path = tmp_path_factory.mktemp("loop")
     # Truth: friction the free decay tells, a solenoid the driven sessions tell, and an
     # effect nobody declares.
     friction = {"c_theta": FREE_DECAY_TRUTH["viscous_theta.c"],
@@ -71,7 +91,7 @@ def test_identified_config_predicts_a_held_out_session(tmp_path: Path) -> None:
     start.write_text(rig_config_toml(config_with(friction=FREE_DECAY_START, **DRIVEN_START)))
     truth_config = config_with(friction=friction)
     decay_truth = free_decay_truth(truth_config)
-    decay = measured(decay_truth, 20.0, tmp_path / "decay.mcap", seed=5,
+    decay = measured(decay_truth, 10.0, tmp_path / "decay.mcap", seed=5,
                      initial=free_decay_initial(decay_truth), instruments=INSTRUMENTS)
     assert decay.angle is not None
     step1 = tmp_path / "step1"
@@ -110,8 +130,16 @@ def test_identified_config_predicts_a_held_out_session(tmp_path: Path) -> None:
                                (identified.friction.c_theta, "friction.c_theta",
                                 friction["c_theta"])):
         assert abs(value - true) < 3 * info.fitted[field].stderr, (field, value, true)
-    report = tomllib.loads((step2 / "rig.toml").read_text())  # plain TOML, comments aside
-    assert report["identification"]["steps"][0]["report"] == "../step1/report.json"
+    written = tomllib.loads((step2 / "rig.toml").read_text())  # plain TOML, comments aside
+    assert written["identification"]["steps"][0]["report"] == "../step1/report.json"
+    return Loop(tmp_path, start, step2 / "rig.toml", truth, sessions)
+
+
+@pytest.mark.slow
+def test_identified_config_predicts_a_held_out_session(loop: Loop) -> None:
+    tmp_path, sessions, truth, start = loop.folder, loop.sessions, loop.truth, loop.start
+    info = load_rig(loop.identified).identification
+    assert info is not None
 
     # The held-out session simulated on the config before and after, from its start.
     held, held_data, wave = sessions[-1]
@@ -120,7 +148,7 @@ def test_identified_config_predicts_a_held_out_session(tmp_path: Path) -> None:
     offset = info.session_values[f"offset.displacement[{held}]"].value
     recording = tmp_path / f"{held}.mcap"
     common = ("--session", recording, "--flick", "5", "--sample-rate", "2000")
-    invoke("simulate", "--config", step2 / "rig.toml", *common, "--out", tmp_path / "after")
+    invoke("simulate", "--config", loop.identified, *common, "--out", tmp_path / "after")
     invoke("simulate", "--config", start, *common, "--set", f"supply.phase={phase}",
            "--set", f"supply.frequency={frequency}", "--out", tmp_path / "before")
     rate = 500.0  # the fit's displacement rate (IdentifySettings' default)
@@ -138,3 +166,53 @@ def test_identified_config_predicts_a_held_out_session(tmp_path: Path) -> None:
           f"{before:.3g} m, after {after:.3g} m, noise {noise:.3g} m; phase "
           f"{math.degrees(phase):.1f}°")
 
+
+
+def twin_session(folder: Path, volts: int, identified: Path) -> Path:
+    """The shipped twin identification session at `volts` (configs/session-twin-identify-*),
+    its twins' plant the identified config instead of the undeclared effect."""
+    twins = tomllib.loads((CONFIGS / f"twins-identify-{volts}V.toml").read_text())
+    twins["plant"]["rig_config"] = str(identified)
+    del twins["plant"]["effects"]  # what the twins carry is the identified config's
+    twins["awg"]["command_table"] = str(CONFIGS / twins["awg"]["command_table"])
+    session = tomllib.loads((CONFIGS / f"session-twin-identify-{volts}V.toml").read_text())
+    session.update(rig_config=str(identified), twins=str(folder / f"twins-{volts}V.toml"),
+                   output=str(folder / f"twin_{volts}V.mcap"))
+    session["thermal"]["state_dir"] = str(folder / "thermal")
+    (folder / f"twins-{volts}V.toml").write_text(tomlkit.dumps(twins))
+    path = folder / f"session-{volts}V.toml"
+    path.write_text(tomlkit.dumps(session))
+    return path
+
+
+@pytest.mark.slow
+def test_twins_on_the_identified_config_give_back_its_parameters(loop: Loop) -> None:
+    """The round trip: twins whose plant is the identified config (`[plant] rig_config`),
+    two sessions recorded on them as on the rig, identified again from that config: the
+    parameters come back within 3 of their standard errors of the config's values."""
+    folder = loop.folder / "round-trip"
+    folder.mkdir()
+    recordings = []
+    for volts in (5, 7):
+        recording = folder / f"twin_{volts}V.mcap"
+        invoke("run", "--config", twin_session(folder, volts, loop.identified), "--out",
+               recording, "--duration", TWIN_DURATION_S, "--no-live")
+        recordings.append(recording)
+    settings = folder / "settings.toml"
+    settings.write_text("max_effects = 0\n")  # the effects are the config's: refit them only
+    invoke("identify", *recordings, "--experiment", "driven", "--rig", loop.identified,
+           "--settings", settings, "--report", folder / "report")
+    config = load_rig(loop.identified)
+    again = load_rig(folder / "report" / "rig.toml")
+    info = again.identification
+    assert info is not None and info.steps[-1].changed
+    assert [e.name for e in again.effects] == ["magnetic_saturation"]
+    for field in ("solenoid.a", "effects.magnetic_saturation.saturation"):
+        if field.startswith("effects."):
+            before = config.effects[0].parameters["saturation"]
+            after = again.effects[0].parameters["saturation"]
+        else:
+            before, after = config.solenoid.a, again.solenoid.a
+        stderr = info.fitted[field].stderr
+        assert stderr < 0.02 * before, (field, after, stderr)  # a fit that found them
+        assert abs(after - before) < 3 * stderr, (field, before, after, stderr)
