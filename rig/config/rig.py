@@ -145,7 +145,7 @@ class IdentificationStep(StrictModel):
     changed: tuple[str, ...] = Field((), description="the fields it fitted")
 
 
-class Identification(StrictModel):
+class IdentificationRecord(StrictModel):
     """Written by `rig identify --report DIR` into DIR/rig.toml: which step fitted which
     value, with its standard error. A field is named as in this file (`solenoid.a`,
     `friction.c_theta`), an effect's parameter as `effects.NAME.PARAMETER`. The fields in
@@ -174,7 +174,7 @@ class RigConfig(StrictModel):
     effects: tuple[EffectConfig, ...] = Field(
         (), description="effects of the library beyond model.md, applied in this order"
     )
-    identification: Identification | None = Field(
+    identification: IdentificationRecord | None = Field(
         None, description="where the values came from, when rig identify wrote this file"
     )
 

@@ -27,14 +27,14 @@ from typing import Any
 from rig.config.rig import (
     EffectConfig,
     Fitted,
-    Identification,
+    IdentificationRecord,
     IdentificationStep,
     RigConfig,
     SessionValue,
 )
 from rig.config.writing import rig_config_toml
 from rig.identify.effects import LIBRARY, Effect
-from rig.identify.loop import Identification as Result
+from rig.identify.loop import Identification
 from rig.model.rig_model import CONFIG_FIELDS, DEGREES, config_with_values
 
 FILE_NAME = "rig.toml"
@@ -49,12 +49,12 @@ class Written:
     changed: dict[str, dict[str, float | None]]
 
     @property
-    def identification(self) -> Identification:
+    def identification(self) -> IdentificationRecord:
         assert self.config.identification is not None
         return self.config.identification
 
 
-def _kept_effects(result: Result) -> list[Effect]:
+def _kept_effects(result: Identification) -> list[Effect]:
     config = result.config
     assert config is not None
     earlier = [LIBRARY[entry.name] for entry in config.effects]
@@ -89,7 +89,8 @@ def _relative_report(report: str, old_directory: Path | None, directory: Path) -
     return os.path.relpath(old_directory / report, directory)
 
 
-def identified_config(result: Result, directory: Path, started_from: Path | None) -> Written:
+def identified_config(result: Identification, directory: Path,
+                      started_from: Path | None) -> Written:
     """The config `result` leaves, to be written into `directory` (with its report.json);
     `started_from`: the file of the config the identification started from, if any."""
     base = result.config
@@ -97,7 +98,7 @@ def identified_config(result: Result, directory: Path, started_from: Path | None
         raise ValueError("a plain pendulum (no --rig) has no rig config to write")
     experiment = result.study.setup.experiment
     sessions = tuple(run.name for run in result.study.runs)
-    earlier = base.identification or Identification()
+    earlier = base.identification or IdentificationRecord()
     step = len(earlier.steps) + 1
     table = result.after.fit.table()
     model = result.final_model
@@ -123,7 +124,7 @@ def identified_config(result: Result, directory: Path, started_from: Path | None
             effect, local = owners[name]
             field = f"effects.{effect.name}.{local}"
         else:
-            continue  # not a value of the rig (none today; a new kind would need a field)
+            continue  # no field in a rig config (one mains phase fitted for all sessions)
         fitted[field] = Fitted(stderr=stderr, unit=unit, step=step, experiment=experiment,
                                sessions=sessions)
         new_fields.append(field)
@@ -143,7 +144,7 @@ def identified_config(result: Result, directory: Path, started_from: Path | None
                       else base.name),
         effects_added=tuple(added.effect.name for added in result.after.effects),
         changed=tuple(new_fields))
-    identification = Identification(
+    identification = IdentificationRecord(
         steps=(*steps, this_step), fitted=fitted,
         not_informed=tuple(f for f in _all_fields(config) if f not in fitted),
         session_values=session_values)
@@ -156,7 +157,7 @@ def identified_config(result: Result, directory: Path, started_from: Path | None
     return Written(config, changed)
 
 
-def _notes(identification: Identification, started_from: str) -> dict[str, str]:
+def _notes(identification: IdentificationRecord, started_from: str) -> dict[str, str]:
     notes = {}
     for field, entry in identification.fitted.items():
         if not field.startswith("effects."):
@@ -167,7 +168,7 @@ def _notes(identification: Identification, started_from: str) -> dict[str, str]:
     return notes
 
 
-def write_identified_config(result: Result, directory: Path, started_from: Path | None
+def write_identified_config(result: Identification, directory: Path, started_from: Path | None
                             ) -> Written:
     """Write `directory/rig.toml` (see the module docstring) and return what it holds."""
     written = identified_config(result, directory, started_from)

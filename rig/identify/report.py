@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from rig.identify.effects import FEATURE_FORMULAS
+from rig.identify.identified import FILE_NAME, write_identified_config
 from rig.identify.loop import Identification, Stage
 from rig.identify.residuals import UNITS, SignalResiduals, collect
 
@@ -426,8 +427,6 @@ def _rig_config_entry(result: Identification, directory: Path,
                       started_from: Path | None) -> dict[str, Any]:
     """Write DIR/rig.toml (`identified`) and say in the report what it holds and what this
     step changed."""
-    from rig.identify.identified import FILE_NAME, write_identified_config
-
     if result.config is None:
         return {"path": None, "why": "a plain pendulum (no --rig) has no rig config"}
     written = write_identified_config(result, directory, started_from)

@@ -69,7 +69,7 @@ def load_rig(path: str | Path) -> RigConfig:
 
 def config_effects(config: RigConfig) -> list[tuple[Effect, dict[str, float]]]:
     """The config's effects as library effects and their values, in order."""
-    check_effects(config, config.name)
+    check_effects(config, f"rig config {config.name!r}")
     return [(LIBRARY[entry.name], dict(entry.parameters)) for entry in config.effects]
 
 
