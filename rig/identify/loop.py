@@ -531,6 +531,4 @@ def identify(
     settings = settings or IdentifySettings()
     study, point = build_study(sessions, experiment, config, settings, free, fixed, values,
                                point_rate)
-    result = Identifier(study, settings, progress).run(point)
-    result.config = config
-    return result
+    return replace(Identifier(study, settings, progress).run(point), config=config)

@@ -216,3 +216,14 @@ def test_twins_on_the_identified_config_give_back_its_parameters(loop: Loop) -> 
         stderr = info.fitted[field].stderr
         assert stderr < 0.02 * before, (field, after, stderr)  # a fit that found them
         assert abs(after - before) < 3 * stderr, (field, before, after, stderr)
+
+
+def test_an_earlier_result_is_not_replaced_without_force(tmp_path: Path) -> None:
+    report = tmp_path / "report"
+    report.mkdir()
+    (report / "rig.toml").write_text('name = "an earlier result"\n')
+    done = CliRunner().invoke(app, ["identify", str(tmp_path / "s.mcap"), "--experiment",
+                                    "driven", "--report", str(report)])
+    assert done.exit_code == 2
+    assert "rig.toml exists" in done.output and "--force" in done.output
+    assert (report / "rig.toml").read_text() == 'name = "an earlier result"\n'
