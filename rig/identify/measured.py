@@ -332,9 +332,12 @@ class SessionEdges:
     timing: EdgeTiming | None = None
 
     def edges(self, t_end: float, t_start: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        # The first entry is the level where the recording starts, not a change: before it
+        # the relay is taken to be as it is there.
         inside = (self.edge_times > t_start) & (self.edge_times <= t_end)
+        inside[0] = False
         before = np.flatnonzero(self.edge_times <= t_start)
-        level = self.edge_levels[before[-1]] if len(before) else 0
+        level = self.edge_levels[before[-1] if len(before) else 0]
         return (np.concatenate([[t_start], self.edge_times[inside]]),
                 np.concatenate([[level], self.edge_levels[inside]]).astype(np.int64))
 
