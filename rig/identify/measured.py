@@ -321,44 +321,6 @@ def displacement_signal(session: SessionData, target_rate_hz: float) -> Signal:
     return Signal("displacement", block_t, block_v, max(floor, 1e-9), resolution)
 
 
-@dataclass(frozen=True)
-class SessionEdges:
-    """A session's commanded switching as exact edges (a `SwitchingInput`, so the model can
-    be run on it): the level at the start, then each change."""
-
-    edge_times: np.ndarray
-    edge_levels: np.ndarray
-    how: str  # "exact", or how the sampled edges were placed
-    timing: EdgeTiming | None = None
-
-    def edges(self, t_end: float, t_start: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        # The first entry is the level where the recording starts, not a change: before it
-        # the relay is taken to be as it is there.
-        inside = (self.edge_times > t_start) & (self.edge_times <= t_end)
-        inside[0] = False
-        before = np.flatnonzero(self.edge_times <= t_start)
-        level = self.edge_levels[before[-1] if len(before) else 0]
-        return (np.concatenate([[t_start], self.edge_times[inside]]),
-                np.concatenate([[level], self.edge_levels[inside]]).astype(np.int64))
-
-
-def session_edges(session: SessionData, point_rate: float | None = None) -> SessionEdges:
-    """The switching edges of a session with a switching signal: as recorded when its
-    metadata says they are exact, else placed on the generator's lattice (`lattice_edges`;
-    `point_rate` [points/s], else the metadata's `waveform_point_rate_hz`)."""
-    assert session.switching is not None
-    metadata = session.metadata
-    if point_rate is None and "waveform_point_rate_hz" in metadata:
-        point_rate = float(metadata["waveform_point_rate_hz"])
-    if metadata.get("switching_edges") == "exact":
-        edge_times, edge_levels = switching_edges(session.switching.time,
-                                                  session.switching.level)
-        return SessionEdges(edge_times, edge_levels, "exact")
-    edge_times, edge_levels, how, timing = lattice_edges(session.switching.time,
-                                                         session.switching.level, point_rate)
-    return SessionEdges(edge_times, edge_levels, how, timing)
-
-
 def prepare_run(session: SessionData, name: str, signals: tuple[str, ...],
                 displacement_rate_hz: float = 500.0, point_rate: float | None = None) -> Run:
     """The signals an experiment uses, from one session. `point_rate` [points/s] of the
@@ -375,9 +337,15 @@ def prepare_run(session: SessionData, name: str, signals: tuple[str, ...],
             raise ValueError(f"unknown signal {signal!r}; known: {SIGNALS}")
     metadata = dict(session.metadata)
     if session.switching is not None and len(session.switching.time):
-        edges = session_edges(session, point_rate)
-        edge_times, edge_levels, timing = edges.edge_times, edges.edge_levels, edges.timing
-        metadata["switching_edges"] = edges.how
+        if point_rate is None and "waveform_point_rate_hz" in metadata:
+            point_rate = float(metadata["waveform_point_rate_hz"])
+        if metadata.get("switching_edges") == "exact":
+            edge_times, edge_levels = switching_edges(session.switching.time,
+                                                      session.switching.level)
+        else:
+            edge_times, edge_levels, how, timing = lattice_edges(
+                session.switching.time, session.switching.level, point_rate)
+            metadata["switching_edges"] = how
     else:
         first = min(s.time[0] for s in prepared.values())
         edge_times, edge_levels = np.array([first]), np.array([0], dtype=np.int64)

@@ -458,9 +458,11 @@ def write_session(
     *,
     slice_s: float = 1.0,
     replace: bool = False,
+    attachments: Iterable[tuple[str, str, bytes]] = (),
 ) -> Path:
     """Write a SessionData (a simulated one with `truth`, or any other) as a rig recording, so
-    simulated and recorded sessions are read the same way. `metadata` adds to `data.metadata`.
+    simulated and recorded sessions are read the same way. `metadata` adds to `data.metadata`;
+    `attachments` (name, media type, bytes) are kept as a recording keeps its waveform.
     Data are written in `slice_s` slices of session time, giving the same chunk layout as a
     live recording."""
     if not slice_s > 0:
@@ -480,6 +482,7 @@ def write_session(
         start_time_ns=start,
         fsync=False,
         replace=replace,
+        attachments=attachments,
     )
     try:
         for index in range(slice_count):

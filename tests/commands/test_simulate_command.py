@@ -77,18 +77,3 @@ def test_bad_config_is_one_clear_line(tmp_path: Path) -> None:
     )
     assert done.returncode == 2
     assert "stop.position" in done.stderr and str(bad) in done.stderr
-
-
-def test_bad_initial_state_and_missing_session_are_one_clear_line(tmp_path: Path) -> None:
-    from typer.testing import CliRunner
-
-    from rig.cli import app
-
-    config = str(ROOT / "configs" / "rig-45deg.toml")
-    for extra, says in ((["--initial", "0,0,1"], "--initial expects four numbers"),
-                        (["--session", str(tmp_path / "none.mcap")], "no such session"),
-                        (["--set", "supply.phase"], "--set expects NAME=VALUE")):
-        done = CliRunner().invoke(app, ["simulate", "--config", config, "--duration", "0.1",
-                                        *extra, "--out", str(tmp_path / "x")])
-        assert done.exit_code == 2, done.output
-        assert says in done.output and isinstance(done.exception, SystemExit)

@@ -10,7 +10,7 @@ identification (nothing on the rig measures them), the same for both."""
 
 from __future__ import annotations
 
-import math
+import json
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,19 +21,23 @@ import tomlkit
 from typer.testing import CliRunner
 
 from rig.cli import app
+from rig.config.rig import IdentificationRecord
 from rig.config.writing import rig_config_toml
-from rig.identify import LIBRARY
+from rig.identify import LIBRARY, IdentifySettings, record
 from rig.identify.effects.configured import load_rig, rig_model
 from rig.identify.measured import displacement_signal
 from rig.model import RigModel
-from rig.recording import read_session
-from rig.session_data import SessionData
+from rig.recording import read_session, write_session
+from rig.session_data import Event, SessionData
+from rig.waveforms import SwitchingWaveform, format_points
 from tests.identify.sessions import (
+    DRIVEN_INSTRUMENTS,
     DRIVEN_START,
     DRIVEN_TRUTH,
     FREE_DECAY_START,
     FREE_DECAY_TRUTH,
     INSTRUMENTS,
+    POINT_RATE,
     config_with,
     driven_sessions,
     free_decay_initial,
@@ -41,6 +45,7 @@ from tests.identify.sessions import (
     measured,
     noise_rms,
     session_model,
+    switching,
 )
 
 SATURATION = 0.0045
@@ -50,7 +55,7 @@ CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 # In real time, as the shipped twin identification sessions run: on a loaded host twins run
 # faster than real time leave clock fits that wander by tenths of a millisecond.
 TWIN_DURATION_S = 6.0
-FREE_RUN_FROM_S = 1.0  # the free-run error is taken from here to the end (7 s)
+LEAD_IN_S = 0.5  # the held-out session's output is on this long before the relay first closes
 
 
 def invoke(*args: str) -> str:
@@ -59,14 +64,18 @@ def invoke(*args: str) -> str:
     return done.output
 
 
-def free_run_error(simulated: Path, recording, offset: float, rate_hz: float) -> float:
+def free_run_error(simulated: Path, recording: SessionData, offset: float
+                   ) -> tuple[float, tuple[float, float]]:
     """RMS of the recording's displacement (block-averaged as the fit sees it) against a
-    `rig simulate` run from the session's start, after FREE_RUN_FROM_S."""
+    `rig simulate --session` prediction (from its start to its end), and that stretch of
+    session time."""
     arrays = np.load(simulated / "simulation.npz")
-    signal = displacement_signal(recording, rate_hz)
-    keep = signal.time >= FREE_RUN_FROM_S
-    predicted = np.interp(signal.time[keep], arrays["t"], arrays["y"]) + offset
-    return float(np.sqrt(np.mean((signal.value[keep] - predicted) ** 2)))
+    start = json.loads((simulated / "summary.json").read_text())["start_s"]
+    signal = displacement_signal(recording, IdentifySettings().displacement_rate_hz)
+    stretch = (start, start + float(arrays["t"][-1]))
+    keep = (signal.time >= stretch[0]) & (signal.time <= stretch[1])
+    predicted = np.interp(signal.time[keep] - start, arrays["t"], arrays["y"]) + offset
+    return float(np.sqrt(np.mean((signal.value[keep] - predicted) ** 2))), stretch
 
 
 @dataclass
@@ -105,7 +114,8 @@ def loop(tmp_path_factory: pytest.TempPathFactory) -> Loop:
 
     truth = LIBRARY["magnetic_saturation"].apply(
         rig_model(truth_config).with_values(DRIVEN_TRUTH), {"saturation": SATURATION})
-    sessions = driven_sessions(truth, VOLTS, DURATION, tmp_path, seed=51)
+    sessions = [*driven_sessions(truth, VOLTS[:-1], DURATION, tmp_path, seed=51),
+                held_out_recording(truth, tmp_path)]
     settings = tmp_path / "settings.toml"
     settings.write_text('holdout = "last-session"\n')
     step2 = tmp_path / "step2"
@@ -135,38 +145,58 @@ def loop(tmp_path_factory: pytest.TempPathFactory) -> Loop:
     return Loop(tmp_path, start, step2 / "rig.toml", truth, sessions)
 
 
+def held_out_recording(truth: RigModel, folder: Path) -> tuple[str, SessionData, object]:
+    """The session held out whole, recorded as `rig run` records: the output on at 0, the
+    waveform (kept as the recording's waveform.txt) playing from the relay's first closing,
+    LEAD_IN_S later, with the mains wherever it was."""
+    k, volts = len(VOLTS) - 1, VOLTS[-1]
+    wave = switching(DURATION, seed=51 + k)
+    lead = np.zeros(round(LEAD_IN_S * POINT_RATE), dtype=np.uint8)
+    played = SwitchingWaveform(np.concatenate([lead, wave.levels]), POINT_RATE)
+    data = record(session_model(truth, k, volts), played, DURATION, DRIVEN_INSTRUMENTS,
+                  flick=5.0, seed=51 + k)
+    data.metadata.update(supply_voltage_v=repr(volts), waveform_point_rate_hz=repr(POINT_RATE))
+    data.events += [Event(0.0, "output_on"), Event(DURATION, "output_off")]
+    path = folder / f"driven_{volts:g}V.mcap"
+    write_session(path, data, attachments=[("waveform.txt", "text/plain",
+                                            format_points(wave).encode())])
+    return path.stem, read_session(path), played
+
+
 @pytest.mark.slow
 def test_identified_config_predicts_a_held_out_session(loop: Loop) -> None:
+    """`rig simulate --session` of the held-out session, from the state measured in it at the
+    first opening of the relay after output-on, with the config the loop started from and
+    with the identified one; the session's own mains phase and frequency as the
+    identification found them, for both (a config without them is given them)."""
     tmp_path, sessions, truth, start = loop.folder, loop.sessions, loop.truth, loop.start
-    info = load_rig(loop.identified).identification
-    assert info is not None
-
-    # The held-out session simulated on the config before and after, from its start.
-    held, held_data, wave = sessions[-1]
-    phase = info.session_values[f"supply.phase[{held}]"].value
-    frequency = info.session_values[f"supply.frequency[{held}]"].value
-    offset = info.session_values[f"offset.displacement[{held}]"].value
+    identified = load_rig(loop.identified)
+    assert identified.identification is not None
+    held, held_data, played = sessions[-1]
+    own = {key: value for key, value in identified.identification.session_values.items()
+           if key.endswith(f"[{held}]")}
+    before_config = tmp_path / "before.toml"
+    before_config.write_text(rig_config_toml(load_rig(start).model_copy(update={
+        "identification": IdentificationRecord(session_values=own)})))
     recording = tmp_path / f"{held}.mcap"
-    common = ("--session", recording, "--flick", "5", "--sample-rate", "2000")
-    invoke("simulate", "--config", loop.identified, *common, "--out", tmp_path / "after")
-    invoke("simulate", "--config", start, *common, "--set", f"supply.phase={phase}",
-           "--set", f"supply.frequency={frequency}", "--out", tmp_path / "before")
-    rate = 500.0  # the fit's displacement rate (IdentifySettings' default)
+    invoke("simulate", "--config", loop.identified, "--session", recording, "--sample-rate",
+           "2000", "--out", tmp_path / "after")
+    invoke("simulate", "--config", before_config, "--session", recording, "--sample-rate",
+           "2000", "--out", tmp_path / "before")
     data = read_session(recording)
-    after = free_run_error(tmp_path / "after", data, offset, rate)
-    before = free_run_error(tmp_path / "before", data, offset, rate)
+    offset = own[f"offset.displacement[{held}]"].value
+    after, stretch = free_run_error(tmp_path / "after", data, offset)
+    before, _ = free_run_error(tmp_path / "before", data, offset)
     noise = noise_rms(session_model(truth, len(VOLTS) - 1, VOLTS[-1]), held_data,
-                      "displacement", DURATION, switching=wave, flick=5.0,
-                      within=[(FREE_RUN_FROM_S, DURATION)])
-    # Within a few times the noise over 7 s, and the drop is what the model's error was.
+                      "displacement", DURATION, switching=played, flick=5.0, within=[stretch])
+    # Within a few times the noise over the stretch, and the drop is what the model's error
+    # was (its missing effect and its force scale).
+    assert stretch[1] - stretch[0] >= 4.0
     assert after < 3 * noise, f"free run after {after:.3g} m vs noise {noise:.3g} m"
     assert before > 5 * noise
     assert before**2 - after**2 >= 0.8 * (before**2 - noise**2)
-    print(f"free-run displacement RMS {FREE_RUN_FROM_S:g}-{DURATION:g} s: before "
-          f"{before:.3g} m, after {after:.3g} m, noise {noise:.3g} m; phase "
-          f"{math.degrees(phase):.1f}°")
-
-
+    print(f"free-run displacement RMS {stretch[0]:.2f}-{stretch[1]:.2f} s: before "
+          f"{before:.3g} m, after {after:.3g} m, noise {noise:.3g} m")
 
 def twin_session(folder: Path, volts: int, identified: Path) -> Path:
     """The shipped twin identification session at `volts` (configs/session-twin-identify-*),
