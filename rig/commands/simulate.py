@@ -76,9 +76,10 @@ def simulate_command(
     rig_config = load_rig(config)
     prediction = recorded = None
     if session is not None:
-        recorded, switching, prediction = _session_plan(session, after_on)
+        recorded, played, prediction = _session_plan(session, after_on)
+        switching = prediction.switching  # the waveform from the point it was at the start
         duration, flick = prediction.duration_s, 0.0
-        waveform = f"{switching.label} (from {session.name})"
+        waveform = f"{played.label} (from {session.name})"
         if voltage is None and "supply_voltage_v" in recorded.metadata:
             voltage = float(recorded.metadata["supply_voltage_v"])
     model = rig_model(rig_config, voltage, effects=effect or ())

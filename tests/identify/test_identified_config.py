@@ -3,16 +3,18 @@ config is what the simulator takes to predict a session the fit never saw.
 
 The whole loop, as a user runs it: a free decay (the shaft's friction) and then driven
 sessions with a saturating solenoid the fit is not told about, identified in two steps (the
-second `--rig` the first's rig.toml), and the driven session held out whole simulated with
-`rig simulate --session` from its initial state (at rest, flicked at its start) on the
-config before and after. The session's own mains phase and sensor zero come from the
-identification (nothing on the rig measures them), the same for both."""
+second `--rig` the first's rig.toml); then a third driven session, at another voltage, that
+no step saw, predicted with `rig simulate --session` (from the state measured in it, its
+waveform in the phase it played, its mains phase as its recording says) on the config the
+loop started from and on the identified one. And the round trip: twins whose plant is the
+identified config, recorded and identified again."""
 
 from __future__ import annotations
 
 import json
+import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,13 +23,13 @@ import tomlkit
 from typer.testing import CliRunner
 
 from rig.cli import app
-from rig.config.rig import IdentificationRecord
 from rig.config.writing import rig_config_toml
 from rig.identify import LIBRARY, IdentifySettings, record
 from rig.identify.effects.configured import load_rig, rig_model
 from rig.identify.measured import displacement_signal
 from rig.model import RigModel
 from rig.recording import read_session, write_session
+from rig.recording.layout import MAINS_PHASE_KEY
 from rig.session_data import Event, SessionData
 from rig.waveforms import SwitchingWaveform, format_points
 from tests.identify.sessions import (
@@ -45,6 +47,7 @@ from tests.identify.sessions import (
     measured,
     noise_rms,
     session_model,
+    session_phase,
     switching,
 )
 
@@ -55,7 +58,7 @@ CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 # In real time, as the shipped twin identification sessions run: on a loaded host twins run
 # faster than real time leave clock fits that wander by tenths of a millisecond.
 TWIN_DURATION_S = 6.0
-LEAD_IN_S = 0.5  # the held-out session's output is on this long before the relay first closes
+LEAD_IN_POINTS = 1  # the held-out session's output is on this many points before the relay closes
 
 
 def invoke(*args: str) -> str:
@@ -64,8 +67,7 @@ def invoke(*args: str) -> str:
     return done.output
 
 
-def free_run_error(simulated: Path, recording: SessionData, offset: float
-                   ) -> tuple[float, tuple[float, float]]:
+def free_run_error(simulated: Path, recording: SessionData) -> tuple[float, tuple[float, float]]:
     """RMS of the recording's displacement (block-averaged as the fit sees it) against a
     `rig simulate --session` prediction (from its start to its end), and that stretch of
     session time."""
@@ -74,7 +76,7 @@ def free_run_error(simulated: Path, recording: SessionData, offset: float
     signal = displacement_signal(recording, IdentifySettings().displacement_rate_hz)
     stretch = (start, start + float(arrays["t"][-1]))
     keep = (signal.time >= stretch[0]) & (signal.time <= stretch[1])
-    predicted = np.interp(signal.time[keep] - start, arrays["t"], arrays["y"]) + offset
+    predicted = np.interp(signal.time[keep] - start, arrays["t"], arrays["y"])
     return float(np.sqrt(np.mean((signal.value[keep] - predicted) ** 2))), stretch
 
 
@@ -114,14 +116,10 @@ def loop(tmp_path_factory: pytest.TempPathFactory) -> Loop:
 
     truth = LIBRARY["magnetic_saturation"].apply(
         rig_model(truth_config).with_values(DRIVEN_TRUTH), {"saturation": SATURATION})
-    sessions = [*driven_sessions(truth, VOLTS[:-1], DURATION, tmp_path, seed=51),
-                held_out_recording(truth, tmp_path)]
-    settings = tmp_path / "settings.toml"
-    settings.write_text('holdout = "last-session"\n')
+    sessions = driven_sessions(truth, VOLTS[:-1], DURATION, tmp_path, seed=51)
     step2 = tmp_path / "step2"
     output = invoke("identify", *(tmp_path / f"{name}.mcap" for name, _, _ in sessions),
-                    "--experiment", "driven", "--rig", step1 / "rig.toml", "--settings",
-                    settings, "--report", step2)
+                    "--experiment", "driven", "--rig", step1 / "rig.toml", "--report", step2)
     assert "effects added: magnetic_saturation" in output
     identified = load_rig(step2 / "rig.toml")
     info = identified.identification
@@ -142,20 +140,28 @@ def loop(tmp_path_factory: pytest.TempPathFactory) -> Loop:
         assert abs(value - true) < 3 * info.fitted[field].stderr, (field, value, true)
     written = tomllib.loads((step2 / "rig.toml").read_text())  # plain TOML, comments aside
     assert written["identification"]["steps"][0]["report"] == "../step1/report.json"
-    return Loop(tmp_path, start, step2 / "rig.toml", truth, sessions)
+    return Loop(tmp_path, start, step2 / "rig.toml", truth,
+                [*sessions, held_out_recording(truth, tmp_path)])
 
 
 def held_out_recording(truth: RigModel, folder: Path) -> tuple[str, SessionData, object]:
-    """The session held out whole, recorded as `rig run` records: the output on at 0, the
-    waveform (kept as the recording's waveform.txt) playing from the relay's first closing,
-    LEAD_IN_S later, with the mains wherever it was."""
+    """A session the identification never saw, recorded as `rig run` records on twins that
+    switch on at a known mains phase: the output on at 0, the phase in the metadata,
+    the waveform (kept as the recording's waveform.txt) playing from the relay's first
+    closing, LEAD_IN_POINTS later, the laser zeroed at the support's rest."""
     k, volts = len(VOLTS) - 1, VOLTS[-1]
     wave = switching(DURATION, seed=51 + k)
-    lead = np.zeros(round(LEAD_IN_S * POINT_RATE), dtype=np.uint8)
+    lead = np.zeros(LEAD_IN_POINTS, dtype=np.uint8)
     played = SwitchingWaveform(np.concatenate([lead, wave.levels]), POINT_RATE)
-    data = record(session_model(truth, k, volts), played, DURATION, DRIVEN_INSTRUMENTS,
-                  flick=5.0, seed=51 + k)
-    data.metadata.update(supply_voltage_v=repr(volts), waveform_point_rate_hz=repr(POINT_RATE))
+    # The twins record the mains phase when the waveform starts playing (its first closing).
+    phase_at_first_closing = session_phase(truth, k) + 2 * math.pi * truth.values[
+        "supply.frequency"] * LEAD_IN_POINTS / POINT_RATE
+    data = record(session_model(truth, k, volts), played, DURATION,
+                  replace(DRIVEN_INSTRUMENTS, laser_zero_m=0.0), flick=5.0, seed=51 + k)
+    data.metadata.update({"supply_voltage_v": repr(volts),
+                          "waveform_point_rate_hz": repr(POINT_RATE),
+                          MAINS_PHASE_KEY: repr(math.remainder(phase_at_first_closing,
+                                                               2 * math.pi))})
     data.events += [Event(0.0, "output_on"), Event(DURATION, "output_off")]
     path = folder / f"driven_{volts:g}V.mcap"
     write_session(path, data, attachments=[("waveform.txt", "text/plain",
@@ -167,26 +173,16 @@ def held_out_recording(truth: RigModel, folder: Path) -> tuple[str, SessionData,
 def test_identified_config_predicts_a_held_out_session(loop: Loop) -> None:
     """`rig simulate --session` of the held-out session, from the state measured in it at the
     first opening of the relay after output-on, with the config the loop started from and
-    with the identified one; the session's own mains phase and frequency as the
-    identification found them, for both (a config without them is given them)."""
+    with the identified one."""
     tmp_path, sessions, truth, start = loop.folder, loop.sessions, loop.truth, loop.start
-    identified = load_rig(loop.identified)
-    assert identified.identification is not None
     held, held_data, played = sessions[-1]
-    own = {key: value for key, value in identified.identification.session_values.items()
-           if key.endswith(f"[{held}]")}
-    before_config = tmp_path / "before.toml"
-    before_config.write_text(rig_config_toml(load_rig(start).model_copy(update={
-        "identification": IdentificationRecord(session_values=own)})))
     recording = tmp_path / f"{held}.mcap"
-    invoke("simulate", "--config", loop.identified, "--session", recording, "--sample-rate",
-           "2000", "--out", tmp_path / "after")
-    invoke("simulate", "--config", before_config, "--session", recording, "--sample-rate",
-           "2000", "--out", tmp_path / "before")
+    for config, out in ((loop.identified, "after"), (start, "before")):
+        invoke("simulate", "--config", config, "--session", recording, "--sample-rate", "2000",
+               "--out", tmp_path / out)
     data = read_session(recording)
-    offset = own[f"offset.displacement[{held}]"].value
-    after, stretch = free_run_error(tmp_path / "after", data, offset)
-    before, _ = free_run_error(tmp_path / "before", data, offset)
+    after, stretch = free_run_error(tmp_path / "after", data)
+    before, _ = free_run_error(tmp_path / "before", data)
     noise = noise_rms(session_model(truth, len(VOLTS) - 1, VOLTS[-1]), held_data,
                       "displacement", DURATION, switching=played, flick=5.0, within=[stretch])
     # Within a few times the noise over the stretch, and the drop is what the model's error
@@ -197,6 +193,7 @@ def test_identified_config_predicts_a_held_out_session(loop: Loop) -> None:
     assert before**2 - after**2 >= 0.8 * (before**2 - noise**2)
     print(f"free-run displacement RMS {stretch[0]:.2f}-{stretch[1]:.2f} s: before "
           f"{before:.3g} m, after {after:.3g} m, noise {noise:.3g} m")
+
 
 def twin_session(folder: Path, volts: int, identified: Path) -> Path:
     """The shipped twin identification session at `volts` (configs/session-twin-identify-*),
