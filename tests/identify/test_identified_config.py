@@ -57,7 +57,10 @@ VOLTS = (5.0, 7.0, 6.0)  # the last one held out whole
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 # In real time, as the shipped twin identification sessions run: on a loaded host twins run
 # faster than real time leave clock fits that wander by tenths of a millisecond.
-TWIN_DURATION_S = 6.0
+TWIN_DURATION_S = 8.0
+# The prediction starts from a state measured in the recording (local fits over ±30 ms): the
+# error of its ẏ, a few µm of support motion, rings down within the first second.
+SETTLE_S = 1.0
 LEAD_IN_POINTS = 1  # the held-out session's output is on this many points before the relay closes
 
 
@@ -69,12 +72,12 @@ def invoke(*args: str) -> str:
 
 def free_run_error(simulated: Path, recording: SessionData) -> tuple[float, tuple[float, float]]:
     """RMS of the recording's displacement (block-averaged as the fit sees it) against a
-    `rig simulate --session` prediction (from its start to its end), and that stretch of
-    session time."""
+    `rig simulate --session` prediction, from SETTLE_S after its start to its end, and that
+    stretch of session time."""
     arrays = np.load(simulated / "simulation.npz")
     start = json.loads((simulated / "summary.json").read_text())["start_s"]
     signal = displacement_signal(recording, IdentifySettings().displacement_rate_hz)
-    stretch = (start, start + float(arrays["t"][-1]))
+    stretch = (start + SETTLE_S, start + float(arrays["t"][-1]))
     keep = (signal.time >= stretch[0]) & (signal.time <= stretch[1])
     predicted = np.interp(signal.time[keep] - start, arrays["t"], arrays["y"])
     return float(np.sqrt(np.mean((signal.value[keep] - predicted) ** 2))), stretch
@@ -148,7 +151,8 @@ def held_out_recording(truth: RigModel, folder: Path) -> tuple[str, SessionData,
     """A session the identification never saw, recorded as `rig run` records on twins that
     switch on at a known mains phase: the output on at 0, the phase in the metadata,
     the waveform (kept as the recording's waveform.txt) playing from the relay's first
-    closing, LEAD_IN_POINTS later, the laser zeroed at the support's rest."""
+    closing, LEAD_IN_POINTS later, the laser and the encoder zeroed at the rest (as a session
+    config's laser mount and encoder zero do)."""
     k, volts = len(VOLTS) - 1, VOLTS[-1]
     wave = switching(DURATION, seed=51 + k)
     lead = np.zeros(LEAD_IN_POINTS, dtype=np.uint8)
@@ -157,7 +161,8 @@ def held_out_recording(truth: RigModel, folder: Path) -> tuple[str, SessionData,
     phase_at_first_closing = session_phase(truth, k) + 2 * math.pi * truth.values[
         "supply.frequency"] * LEAD_IN_POINTS / POINT_RATE
     data = record(session_model(truth, k, volts), played, DURATION,
-                  replace(DRIVEN_INSTRUMENTS, laser_zero_m=0.0), flick=5.0, seed=51 + k)
+                  replace(DRIVEN_INSTRUMENTS, laser_zero_m=0.0, magnet_zero_rad=0.0), flick=5.0,
+                  seed=51 + k)
     data.metadata.update({"supply_voltage_v": repr(volts),
                           "waveform_point_rate_hz": repr(POINT_RATE),
                           MAINS_PHASE_KEY: repr(math.remainder(phase_at_first_closing,
