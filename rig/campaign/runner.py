@@ -460,7 +460,9 @@ class CampaignRunner:
         try:
             with _stderr_into(log):
                 return runner.run()
-        except StopRequested as error:
+        except StopRequested as error:  # stopped before it recorded: nothing to keep
+            record.status = "pending"
+            save_state(self.state, self.folder)
             raise CampaignStopped(str(error), runner.stop_signal) from error
         except (ThermalBudgetError, SessionLockedError, FileExistsError):
             raise
