@@ -85,7 +85,14 @@ def fit_sample_clock(
         offset = (
             0
             if first == 0
-            else _flywheel(index[:first], host_s[:first], local, host_s[first:stop], nominal_dt)
+            else _flywheel(
+                index[:first],
+                host_s[:first],
+                local,
+                host_s[first:stop],
+                nominal_dt,
+                int(counted[first] - counted[first - 1]),
+            )
         )
         index[first:stop] = offset + local
         rates.append(rate)
@@ -118,18 +125,30 @@ def _flywheel(
     local_after: np.ndarray,
     host_after: np.ndarray,
     nominal_dt: float,
+    counted_step: int,
 ) -> int:
     """The sample number at which the stream resumes after a silence: where the floor line of
     the end of the stream before meets the floor line of the start after (the crystal kept
     ticking; the lines rest on the least-delayed samples, so latency does not bias the count,
-    and their slopes are robust fits, as they are extrapolated across the silence)."""
+    and their slopes are robust fits, as they are extrapolated across the silence).
+
+    A silence in the arrivals is either the sensor's (nothing sent: the count must move on
+    by the silence's length) or the host's (a reader held off for a while: the samples
+    waited in the buffers and arrive in a burst, and the count `counted_step` on from the
+    last sample is right). The lines cannot tell them apart to the sample, as a backlog
+    lifts the floor after a host's stall (on the twins, a 0.6 s stall under load came out
+    2 samples long). A sensor's silence moves the lines' count by about the whole gap, a
+    host's by about nothing: below half the gap, the count is kept."""
     tail = index_before * nominal_dt >= index_before[-1] * nominal_dt - RATE_WINDOW_S
     before = floor_line(index_before[tail] * nominal_dt, host_before[tail])
     head = local_after * nominal_dt <= RATE_WINDOW_S
     after = floor_line(local_after[head] * nominal_dt, host_after[head])
     resume_host = float(after(0.0))
     resumed = (resume_host - before.y_ref) / before.slope + before.x_ref
-    return max(int(index_before[-1]) + 1, round(resumed / nominal_dt))
+    counted = int(index_before[-1]) + max(1, counted_step)
+    flywheel = max(int(index_before[-1]) + 1, round(resumed / nominal_dt))
+    gap_samples = (host_after[0] - host_before[-1]) / nominal_dt
+    return counted if flywheel - counted < 0.5 * gap_samples else flywheel
 
 
 def _robust_rate(index: np.ndarray, host_s: np.ndarray, nominal_dt: float) -> float:

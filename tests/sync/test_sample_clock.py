@@ -41,6 +41,28 @@ def test_untraced_losses_and_a_silence_offline() -> None:
     assert not wrong[-10_000:].any()
 
 
+def test_a_host_that_stops_reading_is_not_a_silence_of_the_sensor() -> None:
+    """The reader held off for 0.8 s (a loaded host): nothing is lost, the samples wait in
+    the buffers and arrive in one burst. The arrivals show a silence, but the count must
+    not move: every sample keeps its number (the flywheel's lines alone put it 2 samples
+    off on the twins under load), and away from the burst the times are on target."""
+    rng = np.random.default_rng(5)
+    true = host_times_of_device_ticks(4e-4, 30.0, -300.0, wander_ppm=20, boot_s=0.1)
+    link = LinkModel(baud=115_200)
+    arrival = arrivals(transmit(true, 2, link, rng), link)
+    stalled = (arrival >= host_ns(np.array([12.0]))[0]) & (arrival < host_ns(np.array([
+        12.8]))[0])
+    burst_end = arrival[stalled][-1]
+    arrival[stalled] = burst_end + np.arange(stalled.sum()) * 200  # 5 MB/s out of the buffer
+    arrival = np.maximum.accumulate(arrival)
+    fit = fit_sample_clock(arrival, 2500.0, transport_delay_s=2 * link.byte_time_s)
+    assert len(fit.clock.segments) == 2  # seen as a silence
+    assert fit.inferred_lost == 0
+    assert np.array_equal(fit.index, np.arange(len(true)))
+    error = (fit.clock.host_time_ns - host_ns(true)) * 1e-9
+    assert np.percentile(np.abs(error[~stalled]), 99) < ALIGNMENT_TARGET_S
+
+
 def test_untraced_losses_online() -> None:
     true, _, arrival, link = lossy_laser(np.random.default_rng(4))
     clock = OnlineSampleClock(2500.0, transport_delay_s=2 * link.byte_time_s)
