@@ -16,7 +16,9 @@ crash-safe writer).
    USB-serial chips holding bytes up to their 16 ms latency timer (62-byte packets). Each
    recorded sample's time is compared with the twin's ground truth for it (rig.session.
    alignment); `align_ms` is the largest |encoder error − laser error| with the output on
-   (the lead-in warms the online clock fit up), `align_p99_ms` its 99th percentile.
+   (the lead-in warms the online clock fit up), `align_p99_ms` its 99th percentile;
+   `align_refit_ms` and `align_refit_p99_ms` the same after the offline refit over the
+   whole session (the issue's 0.5 ms target; tests/session/test_alignment.py checks p99s).
 3. 1 and 2 again while another process keeps one core busy (`loaded_*`): the recorder, not
    the twins, must cope; the target is still nothing lost and 0.5 ms.
 4. Reading a one-hour recording back into arrays (`benchmarks.recording.hour_session`;
@@ -223,6 +225,8 @@ def live_session(folder: Path, setup: Setup) -> dict[str, float]:
     )
     output_on_s = next(event.time for event in data.events if event.kind == "output_on")
     alignment = twin_alignment(data, encoder_truth, truth.laser, session_ns, since_s=output_on_s)
+    refit = twin_alignment(read_session(result.path, clock="refit"), encoder_truth, truth.laser,
+                           session_ns, since_s=output_on_s)
     flagged = float(np.mean(data.displacement.flags != 0))
     print(
         f"{setup.protocol} session ×{setup.speed:g} for {setup.duration_s:g} s of session time "
@@ -239,6 +243,7 @@ def live_session(folder: Path, setup: Setup) -> dict[str, float]:
     )
     scaled = f" (the host's latency counts ×{setup.speed:g} here)" if setup.speed != 1 else ""
     print(f"  recorded times, output on{scaled}: {alignment.summary()}")
+    print(f"  offline refit (`read_session(clock='refit')`): {refit.summary()}")
     return {
         "lost": float(encoder_lost + laser_lost + duplicates + overflowed),
         "faults": float(len(result.faults)),
@@ -246,6 +251,8 @@ def live_session(folder: Path, setup: Setup) -> dict[str, float]:
         "cpu_s_per_session_s": cpu * setup.speed / setup.duration_s,
         "align_ms": alignment.max_ms,
         "align_p99_ms": alignment.p99_ms,
+        "align_refit_ms": refit.max_ms,
+        "align_refit_p99_ms": refit.p99_ms,
     }
 
 
@@ -288,6 +295,8 @@ def main() -> None:
         f"read_hour_s={hour['read_s'] * 3600 / hour_s:.2f} "
         f"read_hour_cpu_s={hour['read_cpu_s'] * 3600 / hour_s:.2f} "
         f"align_ms={aligned['align_ms']:.3f} align_p99_ms={aligned['align_p99_ms']:.3f} "
+        f"align_refit_ms={aligned['align_refit_ms']:.3f} "
+        f"align_refit_p99_ms={aligned['align_refit_p99_ms']:.3f} "
         f"lost_samples_new_firmware={new['lost']:.0f} lost_samples_legacy={legacy['lost']:.0f} "
         f"cpu_percent_legacy={legacy['cpu_percent']:.1f} "
         f"cpu_s_per_session_s_10x={new['cpu_s_per_session_s']:.3f} "
