@@ -30,7 +30,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.stats import norm
+from scipy.stats import chi2, norm
 
 from rig.config.rig import RigConfig
 from rig.identify.effects import Effect
@@ -120,11 +120,13 @@ class Trial:
     delta_bic: float
     accepted: bool
     reason: str
+    strength_sigmas: float = 0.0  # the fitted strength's distance from its null [std. errors]
 
     def summary(self) -> dict[str, object]:
         return {"effect": self.candidate.effect.name, "heldout_mean_gain": self.heldout_gain,
                 "heldout_t": self.heldout_t, "heldout_p": self.heldout_p,
-                "delta_bic": self.delta_bic, "kept": self.accepted, "reason": self.reason}
+                "delta_bic": self.delta_bic, "strength_sigmas": self.strength_sigmas,
+                "kept": self.accepted, "reason": self.reason}
 
 
 @dataclass
@@ -304,10 +306,14 @@ class Identifier:
         point, params = self._candidate_point(stage, candidate)
         try:
             if self.study.setup.experiment == "driven":
-                # Nearly linear in the forces: a robust start for the effect's strength, the
-                # parameters already fitted held where the fit put them.
+                # Nearly linear in the forces: a robust start for the effect's strength,
+                # estimated together with the global forces already fitted (each session's
+                # mains held where the fit put it). Those absorbed what they could of the
+                # effect while it was missing: held there, an on-state drop found 0.1 V
+                # where the truth was 1.1 V, and the refit stayed in that valley.
                 fitted = set(stage.params.names)
-                new = ParameterVector([f for f in params.free if f.name not in fitted],
+                new = ParameterVector([f for f in params.free if f.name not in fitted
+                                       or (f.kind == "dynamics" and not f.per_session)],
                                       params.ties)
                 point = initial_parameters(self.study, point, new, phases=1, zeros=False)
             # The windows' states were fitted to the model without the effect: refit them
@@ -342,11 +348,17 @@ class Identifier:
             reasons.append(f"held-out error dropped by only {100 * share:.2g} %")
         if delta_bic >= 0:
             reasons.append(f"BIC does not agree (ΔBIC = {delta_bic:+.1f})")
-        accepted = passed_heldout and delta_bic < 0
+        sigmas = fit_strength_sigmas(fit, candidate, self.study)
+        distinct = sigmas > self.settings.min_strength_sigmas
+        if not distinct:
+            reasons.append(f"its fitted strength is within {sigmas:.3g} standard errors of "
+                           "its null")
+        accepted = passed_heldout and delta_bic < 0 and distinct
         reason = "; ".join(reasons) if reasons else (
-            f"held-out error dropped by {100 * share:.2g} % (p = {p_value:.2g}) and ΔBIC = "
-            f"{delta_bic:+.1f}")
-        return Trial(candidate, new, mean, t_value, p_value, delta_bic, accepted, reason)
+            f"held-out error dropped by {100 * share:.2g} % (p = {p_value:.2g}), ΔBIC = "
+            f"{delta_bic:+.1f}, strength {sigmas:.3g} standard errors from its null")
+        return Trial(candidate, new, mean, t_value, p_value, delta_bic, accepted, reason,
+                     sigmas)
 
     def worth_refitting(self, stage: Stage, candidate: Candidate) -> bool:
         """Significant, and its one-step estimate explains at least `min_heldout_gain` of the
@@ -505,6 +517,42 @@ def heldout_comparison(study: Study, old: Stage, new: Stage) -> tuple[float, flo
         return gain / len(which), (math.inf if gain > 0 else 0.0), float(gain <= 0)
     statistic = projection / math.sqrt(variance)
     return gain / len(which), statistic, float(norm.sf(statistic))
+
+
+def strength_sigmas(delta: np.ndarray, stderr: np.ndarray, covariance: np.ndarray) -> float:
+    """How many standard errors a fitted strength lies from its null, `delta` = value − null
+    over its parameters: the Wald distance δᵀC⁻¹δ, C the parameters' covariance rescaled to
+    the reported `stderr` (their correlations kept), given as the normal deviate of the
+    same tail probability (for one parameter |δ| / stderr). No strength parameters (a
+    structural effect): infinite. An undetermined strength (a stderr not finite or zero):
+    zero."""
+    if delta.size == 0:
+        return math.inf
+    if not np.all(np.isfinite(stderr) & (stderr > 0)) or not np.all(np.isfinite(delta)):
+        return 0.0
+    if delta.size == 1:
+        return float(abs(delta[0]) / stderr[0])
+    spread = np.sqrt(np.maximum(np.diag(covariance), 0.0))
+    if not np.all(spread > 0):
+        return 0.0
+    scaled = covariance / np.outer(spread, spread) * np.outer(stderr, stderr)
+    try:
+        wald = float(delta @ np.linalg.solve(scaled, delta))
+    except np.linalg.LinAlgError:
+        return 0.0
+    return float(norm.isf(0.5 * chi2.sf(wald, delta.size)))
+
+
+def fit_strength_sigmas(fit: FitResult, candidate: Candidate, study: Study) -> float:
+    """`strength_sigmas` of a candidate's strength parameters in its refit."""
+    effect = candidate.effect
+    null = effect.null_values(study.ranges)
+    names = fit.params.names
+    index = [names.index(effect.qualified(name)) for name in candidate.strength]
+    delta = np.array([fit.x[i] - null[name] for i, name in zip(index, candidate.strength,
+                                                                strict=True)])
+    return strength_sigmas(delta, fit.stderr[index], fit.covariance.matrix[np.ix_(index,
+                                                                                  index)])
 
 
 def final_model(study: Study, stage: Stage) -> RigModel:

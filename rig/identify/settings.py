@@ -60,6 +60,12 @@ class IdentifySettings(StrictModel):
         "held-out weighted squared error (real data always hold tiny systematics that are "
         "significant and useless)",
     )
+    min_strength_sigmas: float = Field(
+        2.0, ge=0, le=100,
+        description="an effect is kept only if its fitted strength lies more than this many "
+        "standard errors from its null (jointly over its strength parameters): an effect "
+        "the fit cannot tell from zero is not found, whatever else it absorbed",
+    )
     max_effects: int = Field(4, ge=0, le=20, description="effects added at most")
     generic_max_features: int = Field(
         3, ge=1, le=11, description="features of the generic dictionary turned on at most"

@@ -11,7 +11,7 @@ import pytest
 from rig.identify import LIBRARY, Instruments, identify, record
 from rig.identify.equation_error import mains_drift
 from rig.identify.evaluation import Point
-from rig.identify.loop import final_model
+from rig.identify.loop import final_model, strength_sigmas
 from rig.identify.measured import (
     Run,
     Signal,
@@ -240,3 +240,26 @@ def test_a_fitted_value_is_shown_to_the_digits_its_error_supports(value, stderr,
     from rig.identify.report import _fmt_estimate
 
     assert _fmt_estimate(value, stderr) == shown
+
+
+def test_a_strength_s_distance_from_its_null_in_standard_errors() -> None:
+    """One parameter: |value − null| / stderr (the issue's on-state drop refit at 0.105 ±
+    0.30 V is 0.35 σ from zero: not an effect found). Two: the Wald distance with their
+    correlation, as the normal deviate of the same χ² tail."""
+    one = strength_sigmas(np.array([0.105]), np.array([0.30]), np.array([[0.01]]))
+    assert one == pytest.approx(0.35)
+    assert strength_sigmas(np.array([-3.0]), np.array([1.0]), np.array([[4.0]])) == 3.0
+    # Two independent parameters each 2σ out: χ² = 8 on 2 dof, p = e^-4 = 0.0183 → 2.36σ.
+    independent = strength_sigmas(np.array([2.0, 2.0]), np.ones(2), np.eye(2))
+    assert independent == pytest.approx(2.3592, abs=1e-3)
+    # Strongly correlated parameters moved together along their correlation: hardly
+    # distinguishable; moved against it: far out.
+    correlated = np.array([[1.0, 0.95], [0.95, 1.0]])
+    along = strength_sigmas(np.array([2.0, 2.0]), np.ones(2), correlated)
+    against = strength_sigmas(np.array([2.0, -2.0]), np.ones(2), correlated)
+    assert along < 2.0 < against
+    # The covariance is rescaled to the reported stderr (its correlations kept).
+    assert strength_sigmas(np.array([2.0, 2.0]), np.ones(2), 9.0 * np.eye(2)) == \
+        pytest.approx(independent)
+    assert strength_sigmas(np.array([]), np.array([]), np.zeros((0, 0))) == math.inf
+    assert strength_sigmas(np.array([1.0]), np.array([np.nan]), np.array([[1.0]])) == 0.0

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from rig.identify import LIBRARY, identify
+from rig.identify import LIBRARY, IdentifySettings, identify
 from rig.model import DynamicsTerm, Parameter, term_function
 from rig.model.standard_terms import QTHETA, THETA, THETADOT
 from tests.identify.sessions import (
@@ -88,3 +88,26 @@ def test_an_unlisted_effect_is_found_in_form_by_the_generic_dictionary(tmp_path)
     assert_heldout_explained(result.document, "angle_rms_rad", noise)
     assert_within(result.document,
                   {**FREE_DECAY_TRUTH, "generic_qtheta.thetadot_cos_theta": -1.1e-5})
+
+
+def test_an_effect_not_told_from_its_null_is_not_kept(tmp_path) -> None:
+    """The acceptance rule on strength: the same decay, the same refit of the eccentricity,
+    but required to lie further from its null than the fit puts it: not kept, and the
+    trial says why, while the held-out and BIC tests alone would have kept it."""
+    truth = LIBRARY["encoder_eccentricity"].apply(free_decay_truth(config_with()),
+                                                  {"sine": 0.0015, "cosine": -0.002})
+    initial = free_decay_initial(truth)
+    data = measured(truth, DURATION, tmp_path / "decay.mcap", seed=14, initial=initial)
+    start = config_with(friction=FREE_DECAY_START)
+    kept = identify([("decay", data)], "free-decay", start)
+    (trial,) = [t for t in kept.rounds[0].trials if t.candidate.effect.name
+                == "encoder_eccentricity"]
+    assert trial.accepted and trial.strength_sigmas > 2.0
+    demanding = IdentifySettings(min_strength_sigmas=1.5 * trial.strength_sigmas)
+    refused = identify([("decay", data)], "free-decay", start, demanding)
+    (again,) = [t for t in refused.rounds[0].trials if t.candidate.effect.name
+                == "encoder_eccentricity"]
+    assert again.heldout_p < demanding.heldout_alpha and again.delta_bic < 0
+    assert not again.accepted
+    assert "standard errors of its null" in again.reason
+    assert "encoder_eccentricity" not in [e.effect.name for e in refused.after.effects]
