@@ -285,6 +285,31 @@ class Identifier:
         study.evaluator.simulations += evaluator.simulations
         return params.apply(point, fitted.x)
 
+    def _with_mains_again(self, kept: Stage) -> FitResult | None:
+        """The kept model refitted from each session's mains phase and frequency estimated
+        again by equation error, now with the effect in. The first estimate was made with
+        the effect missing: an equation that does not hold blurs the local phases the
+        frequency is read from, and a wrong peak of their periodogram puts a session's mains
+        in another basin of the cost, which no local step leaves (an on-state drop missing
+        put a 50 Hz session at 49.86 Hz, and the fit with the drop found stayed 3.8 times
+        its noise floor there). Which peak wins turned on rounding: the same data gave
+        50.000 Hz on another floating-point path."""
+        mains = ParameterVector([f for f in kept.params.free
+                                 if f.per_session and f.kind == "dynamics"],
+                                kept.params.ties)
+        if not mains.free:
+            return None
+        self.progress("estimating each session's mains again with the effect in")
+        point = initial_parameters(self.study, kept.fit.point, mains, zeros=False)
+        point, _ = self.study.problem.fit_states(point, self.study.fit_windows,
+                                                 STATE_ITERATIONS)
+        point = repaired(self.study, point, self.study.fit_windows)
+        try:
+            return self._repair_fit(self.fit(point, kept.params,
+                                             "the model kept, its mains estimated again"))
+        except ValueError:
+            return None
+
     # ------------------------------------------------------------------ candidates
     def _candidate_point(self, stage: Stage, candidate: Candidate) -> tuple[Point,
                                                                            ParameterVector]:
@@ -424,6 +449,10 @@ class Identifier:
             # Converge the kept model fully before looking for more, so that a later
             # candidate is not credited with what more iterations would have found anyway.
             polished = self.fit(better.fit.point, better.params, "the model kept")
+            if self.study.setup.experiment == "driven":
+                restarted = self._with_mains_again(better)
+                if restarted is not None and restarted.cost < polished.cost:
+                    polished = restarted
             stage = self.stage(polished, better.effects) if polished.cost < better.fit.cost \
                 else better
         before, stage = before.with_free_run(self.study), stage.with_free_run(self.study)
