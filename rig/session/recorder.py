@@ -180,6 +180,7 @@ class Recorder:
         # instrument's (counted apart from the samples lost: `dropped`).
         self.bursts = {"encoder": 0, "laser": 0}
         self.inserted_bytes = {"encoder": 0, "laser": 0}
+        self.lost_bytes = {"encoder": 0, "laser": 0}
         self.failed = False
         self._handled = 0  # items taken off the queue: the writer's progress
         self._behind = False  # the queue was found full (said once)
@@ -322,6 +323,8 @@ class Recorder:
             "laser_corruption_bursts": self.bursts["laser"],
             "encoder_inserted_bytes": self.inserted_bytes["encoder"],
             "laser_inserted_bytes": self.inserted_bytes["laser"],
+            "encoder_lost_bytes": self.lost_bytes["encoder"],
+            "laser_lost_bytes": self.lost_bytes["laser"],
             "rotations": figures.rotations,
             "net_rotations": figures.net_rotations,
         }
@@ -350,7 +353,7 @@ class Recorder:
         self._encoder_sequence = int(batch.sequence[-1])
         for row in np.flatnonzero(batch.junk_bytes > 0).tolist():
             junk = int(batch.junk_bytes[row])
-            self._burst("encoder", int(sync[row]), junk, int(lost[row]), inserted=junk)
+            self._burst("encoder", int(sync[row]), junk, int(lost[row]), own=0)
         unwrapped = np.asarray(batch.angle_rad, dtype=np.float64)
         wrapped = np.mod(unwrapped + math.pi, 2 * math.pi) - math.pi
         self.writer.write_encoder(
@@ -426,21 +429,26 @@ class Recorder:
             self.dropped["laser"] += lost
             for row in np.flatnonzero(batch.junk_bytes > 0).tolist():
                 junk, slots = int(batch.junk_bytes[row]), int(part.lost[row])
-                inserted = max(0, junk - self._laser_value_bytes * slots)
-                self._burst("laser", int(part.synced_ns[row]), junk, slots, inserted)
+                own = self._laser_value_bytes * slots
+                self._burst("laser", int(part.synced_ns[row]), junk, slots, own)
             self.samples["laser"] += part.count
             self.monitor.add_displacement(
                 self._session_s(part.synced_ns), support_mm, batch.flags, batch.dropped + lost
             )
 
-    def _burst(self, stream: str, time_ns: int, junk: int, lost: int, inserted: int) -> None:
-        """One corruption burst: an event, and the counts."""
+    def _burst(self, stream: str, time_ns: int, junk: int, lost: int, own: int) -> None:
+        """One corruption burst: an event, and the counts. `own`: the bytes its lost samples
+        took on the wire (the encoder's junk has them out already); junk beyond them was
+        inserted, short of them lost."""
+        inserted, lost_bytes = max(0, junk - own), max(0, own - junk)
         self.bursts[stream] += 1
         self.inserted_bytes[stream] += inserted
+        self.lost_bytes[stream] += lost_bytes
         detail = {
             "stream": stream,
             "junk_bytes": junk,
             "inserted_bytes": inserted,
+            "lost_bytes": lost_bytes,
             "samples_lost": lost,
         }
         self.writer.write_event(time_ns, "line_corruption", detail)

@@ -129,10 +129,13 @@ def _laser_garbage(tmp_path: Path) -> None:
     assert run.result.dropped["laser"] == len(missing)
     inserted = run.twins.line_counters()["laser"].inserted
     events = _events(data, "laser")
-    assert inserted > 0 and sum(e["inserted_bytes"] for e in events) == inserted
     assert sum(e["samples_lost"] for e in events) == len(missing)
+    # Between bursts 20 ms apart a lost slot may be put at the next burst (its values a slot
+    # off): that burst then shows a byte or two "lost", the one before as many more inserted.
+    net = sum(e["inserted_bytes"] - e["lost_bytes"] for e in events)
+    assert inserted > 0 and net == inserted
     figures = _end_figures(data)
-    assert figures["laser_inserted_bytes"] == inserted
+    assert figures["laser_inserted_bytes"] - figures["laser_lost_bytes"] == inserted
     assert figures["laser_corruption_bursts"] == len(events)
     # The time base: from 2 s after the bursts every value within 1 ms of its true time.
     error = stream.time - sent_s[rows]
