@@ -27,7 +27,6 @@ import threading
 import time
 from multiprocessing.connection import Connection
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 from sim_devices.clock import PlantClock
@@ -308,15 +307,9 @@ class TwinProcess:
         assert self._process is not None, "not started"
         return self._process.pid
 
-    def __enter__(self) -> TwinProcess:
-        return self.start()
+    __enter__ = start
 
-    def __exit__(
-        self,
-        kind: type[BaseException] | None,
-        value: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
+    def __exit__(self, *exception: object) -> None:
         self.close()
 
     # ------------------------------------------------------------------ calls into the twins
