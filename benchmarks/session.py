@@ -224,9 +224,17 @@ def live_session(folder: Path, setup: Setup) -> dict[str, float]:
         for stream in (data.angle, data.displacement)
     )
     output_on_s = next(event.time for event in data.events if event.kind == "output_on")
-    alignment = twin_alignment(data, encoder_truth, truth.laser, session_ns, since_s=output_on_s)
-    refit = twin_alignment(read_session(result.path, clock="refit"), encoder_truth, truth.laser,
-                           session_ns, since_s=output_on_s)
+    measured: dict[str, tuple[float, float, str]] = {}
+    for name, recording in (("online", data), ("refit", None)):
+        try:  # a recording the truth cannot be matched with is reported, a failed figure
+            if recording is None:
+                recording = read_session(result.path, clock="refit")
+            alignment = twin_alignment(
+                recording, encoder_truth, truth.laser, session_ns, since_s=output_on_s
+            )
+            measured[name] = (alignment.max_ms, alignment.p99_ms, alignment.summary())
+        except AlignmentError as error:
+            measured[name] = (float("inf"), float("inf"), f"cannot be measured: {error}")
     flagged = float(np.mean(data.displacement.flags != 0))
     print(
         f"{setup.protocol} session ×{setup.speed:g} for {setup.duration_s:g} s of session time "
@@ -242,17 +250,17 @@ def live_session(folder: Path, setup: Setup) -> dict[str, float]:
         f"output off afterwards: {not output_on}"
     )
     scaled = f" (the host's latency counts ×{setup.speed:g} here)" if setup.speed != 1 else ""
-    print(f"  recorded times, output on{scaled}: {alignment.summary()}")
-    print(f"  offline refit (`read_session(clock='refit')`): {refit.summary()}")
+    print(f"  recorded times, output on{scaled}: {measured['online'][2]}")
+    print(f"  offline refit (`read_session(clock='refit')`): {measured['refit'][2]}")
     return {
         "lost": float(encoder_lost + laser_lost + duplicates + overflowed),
         "faults": float(len(result.faults)),
         "cpu_percent": 100 * cpu / wall,
         "cpu_s_per_session_s": cpu * setup.speed / setup.duration_s,
-        "align_ms": alignment.max_ms,
-        "align_p99_ms": alignment.p99_ms,
-        "align_refit_ms": refit.max_ms,
-        "align_refit_p99_ms": refit.p99_ms,
+        "align_ms": measured["online"][0],
+        "align_p99_ms": measured["online"][1],
+        "align_refit_ms": measured["refit"][0],
+        "align_refit_p99_ms": measured["refit"][1],
     }
 
 

@@ -18,7 +18,10 @@ import numpy as np
 
 from rig.session_data import SessionData
 
-PLACING_WINDOW_S = 0.05  # the first laser value's recorded time is this near its true one
+# The first laser value's recorded time is this near its true one (session s: a starved host
+# and a young clock fit can put it seconds late, ten times that with twins at 10x).
+PLACING_WINDOW_S = 10.0
+PREFIX_VALUES = 64  # the first recorded values every candidate offset is checked against
 
 
 class AlignmentError(ValueError):
@@ -148,12 +151,23 @@ def laser_rows(
     period = float(np.median(steps[steps > 0]))
     relative = np.round((stream.device_time - stream.device_time[0]) / period).astype(np.int64)
     recorded = np.asarray(stream.digits, dtype=np.int64)
-    near = np.searchsorted(taken_s, stream.time[0] - PLACING_WINDOW_S)
-    far = np.searchsorted(taken_s, stream.time[0] + PLACING_WINDOW_S, side="right")
+    near = int(np.searchsorted(taken_s, stream.time[0] - PLACING_WINDOW_S))
+    far = min(
+        int(np.searchsorted(taken_s, stream.time[0] + PLACING_WINDOW_S, side="right")),
+        len(digits) - int(relative[-1]),
+    )
+    if far <= near:
+        raise AlignmentError("the recorded laser values do not fit in what the sensor sent")
+    # Offsets whose first values match (cheap, all at once), then each checked whole.
+    head = min(PREFIX_VALUES, int(np.searchsorted(relative, relative[0] + PREFIX_VALUES)))
+    prefix = relative[:head]
+    stretch = digits[near : far + int(prefix[-1])]
+    shifted = np.lib.stride_tricks.sliding_window_view(stretch, int(prefix[-1]) + 1)
+    starts = near + np.flatnonzero((shifted[:, prefix] == recorded[:head]).all(axis=1))
     best: tuple[float, int] | None = None
-    for start in range(int(near), min(int(far), len(digits) - int(relative[-1]))):
+    for start in starts[starts < far].tolist():
         rows = start + relative
-        if digits[start] != recorded[0] or not np.array_equal(digits[rows], recorded):
+        if not np.array_equal(digits[rows], recorded):
             continue
         error = float(np.median(np.abs(stream.time - taken_s[rows])))
         if best is None or error < best[0]:
