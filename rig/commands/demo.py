@@ -43,6 +43,7 @@ def _kill_a_runner(out: Path) -> int:
     """Start a session, SIGKILL its runner once the output is on, and show from the generator
     twin's own log when its output went off (the guardian's doing) and that the twins'
     process then ends by itself. Returns an exit code."""
+    from rig.commands.recover import EXIT_RECOVERED_WITH_LOSS
     from rig.session.runner import TWINS_LOG
     from sim_devices.twin_process import output_changes
 
@@ -80,7 +81,13 @@ def _kill_a_runner(out: Path) -> int:
             return 1
         time.sleep(0.1)
     console.print("the guardian and the twins' process then ended by themselves")
-    return 0 if good else 1
+    if not good:
+        return 1
+    recover = ["recover", str(out / "killed.mcap.part")]
+    say(f"$ rig {' '.join(recover)}", "dim")
+    code = subprocess.run([*RIG, *recover], check=False).returncode
+    # A killed runner's last unflushed moment is lost: "recovered with loss" is the expected end.
+    return 0 if code in (0, EXIT_RECOVERED_WITH_LOSS) else code
 
 
 def _steps(out: Path, duration: float) -> list[tuple[str, list[str] | Callable[[], int]]]:
@@ -105,10 +112,9 @@ def _steps(out: Path, duration: float) -> list[tuple[str, list[str] | Callable[[
          ["simulate", "--config", str(CONFIGS / "rig-45deg.toml"), "--session", str(session),
           "--after-on", f"{PREDICT_AFTER_ON_S:g}", "--out", str(out / "simulation"),
           "--force"]),
-        ("a crash: SIGKILL of a session's runner; its guardian switches the output off",
+        ("a crash: SIGKILL of a session's runner; its guardian switches the output off, and "
+         "what it had recorded is made a valid file",
          lambda: _kill_a_runner(out)),
-        ("what the killed session had recorded, made a valid file",
-         ["recover", str(out / "killed.mcap.part")]),
     ]
 
 
