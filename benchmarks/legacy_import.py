@@ -15,13 +15,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from rig.config.rig import load_rig_config
 from rig.identify.imports import LaserSettings, import_legacy
-from rig.model import RigModel
 from rig.waveforms import read_point_file
 from tests.independent_rig import driven
 
-RIG = Path(__file__).resolve().parent.parent / "configs" / "rig-45deg.toml"
 DURATION_S = 40.0
 
 
@@ -29,7 +26,6 @@ def main() -> None:
     numbers = [a for a in sys.argv[1:] if not a.startswith("--")]
     seeds = int(numbers[0]) if numbers else 20
     given = "--given-offset" in sys.argv
-    model = RigModel.from_config(load_rig_config(RIG))
     rows, times, refused = [], [], 0
     print(f"{'seed':>4} {'board':>8} {'relay':>10} {'error ms':>9} {'σ ms':>7} {'err/σ':>6} "
           f"{'rate err ppm':>12} {'import s':>8}")
@@ -44,7 +40,7 @@ def main() -> None:
             start = time.perf_counter()
             try:
                 _, _, alignment = import_legacy(capture.arduino, capture.laser, settings,
-                                                waveform, model=model,
+                                                waveform,
                                                 offset_s=hint if given else None)
             except ValueError as error:
                 refused += 1

@@ -48,6 +48,10 @@ def legacy(
     offset: Annotated[float | None, typer.Option(
         help="how much later the Arduino capture started than the laser's [s], when known "
         "(to within 50 ms); the alignment refines it [default: searched]")] = None,
+    relay: Annotated[str | None, typer.Option(
+        help="the relay's kind when known: ideal (stops when commanded off) or current-zero "
+        "(a thyristor or zero-crossing SSR: stops at the current's next zero) [default: told "
+        "from the data]")] = None,
     arduino_clock_ppm: Annotated[float | None, typer.Option(
         help="how fast the board's clock runs [ppm], for an Arduino capture alone; an import "
         "with the laser capture measures it (arduino_clock_ppm) [default: taken as exact]")]
@@ -83,12 +87,11 @@ def legacy(
         rate_hz=laser_rate, zero_mm=laser_zero_mm, direction=laser_direction,
         smr_first_valid=instrument.smr_first_valid,
         emr_last_valid=instrument.emr_last_valid)
-    from rig.model import RigModel
 
     points = read_point_file(waveform, point_rate) if waveform is not None else None
     data, report, alignment = import_legacy(
-        arduino, laser, settings, points, max_offset, model=RigModel.from_config(config),
-        arduino_clock_ppm=arduino_clock_ppm, offset_s=offset)
+        arduino, laser, settings, points, max_offset,
+        arduino_clock_ppm=arduino_clock_ppm, offset_s=offset, relay=relay)
     sources = {k: str(v) for k, v in (("arduino", arduino), ("laser", laser),
                                       ("waveform", waveform)) if v is not None}
     write_session(out, data, {"rig": config.name, **{f"file_{k}": v for k, v in

@@ -103,6 +103,8 @@ def driven(tmp_path_factory: pytest.TempPathFactory) -> DrivenCapture:
         POINT_RATE,
         "--rig",
         _rig_file(directory, config_with()),
+        "--relay",
+        "ideal",  # the twins' relay, as the user of a rig knows it
         "-o",
         session,
     )

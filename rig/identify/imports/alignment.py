@@ -1,30 +1,30 @@
 """Putting a laser capture on the Arduino capture's clock when nothing recorded both: the two
 files start at unrelated moments and their clocks run at slightly different rates.
 
-The physics gives a common event: when the relay opens, the circuit opens and the solenoid's
-pull stops at once, so the support's acceleration steps down. The switching signal is in the
-Arduino text; the acceleration is in the laser's displacement (a Savitzky–Golay second
-derivative). For a trial offset δ (an event at Arduino time e appears at laser time e + δ),
-the step detector
+The physics gives common events. While the coil conducts, the pull ∝ i² ripples at 100 Hz and
+nothing else on the support does; when the relay opens the pull stops and the support's
+acceleration steps down. The switching signal is in the Arduino text; the acceleration is in
+the laser's displacement (a Savitzky–Golay second derivative).
 
-    S(δ) = Σ_edges sign · [mean ÿ over (e+δ, e+δ+w) − mean ÿ over (e+δ−w, e+δ)]
+1. Coarse: the laser's 100 Hz ripple power against the Arduino's switching level over its
+   whole span, on a grid of offsets (about the captures' start difference, or the user's
+   offset) and clock rates (the Uno's resonator: up to ±0.5 %).
+2. Periods: a periodic switching fits a forcing period either side as well, except where one
+   capture shows the drive start or stop; the likelihood ratio there must be decisive, else
+   the import refuses and says why.
+3. Fine: the step detector
 
-peaks at the true offset. All lags are tried at once by an FFT cross-correlation over every
-edge; then the offset is found from the openings alone, separately in blocks of the session,
-and a straight line through them gives the offset at the start and the clocks' rate
-difference. Uncertainties come from a bootstrap over the edges of each block.
+       S(δ) = Σ_openings −[mean ÿ over (e+δ, e+δ+w) − mean ÿ over (e+δ−w, e+δ)]
 
-Why openings only: at a closing the current builds up from zero over the circuit's L/R with
-a transient that depends on the mains phase and overshoots (the pull peaks some 8 ms after
-the closing), so the closings' step sits a few ms late by an amount no simple correction
-gets right to a millisecond. Their lag behind the openings is measured and reported (the
-pull's build-up, from the data). The assumption said plainly: the relay stops conducting
-when it is commanded off, as the model's ideal relay does; a thyristor relay that waits for
-the current's zero would put the estimate late by up to half a mains period.
-
-A periodic switching leaves the offset ambiguous by whole forcing periods; the pendulums'
-reaction on the support (−(Ds θ̈ + Dc θ̇²)/ΣM from the measured angle) is not periodic with
-the forcing unless the pendulum locks to it, and picks the period."""
+   peaks at the true offset; it is found in blocks of the session, and a straight line
+   through them gives the offset and the rate. Uncertainties come from a bootstrap over the
+   openings of each block. Openings only: at a closing the current builds up over L/R with a
+   mains-phase-dependent transient, so the closings' step sits a few ms late (measured and
+   reported). Then the relay's kind: one that stops conducting when commanded off, or a
+   thyristor/zero-crossing relay that stops at the current's next zero (up to 10 ms later),
+   placed from the ripple's phase (`current_zeros`); the hypothesis the openings favour in
+   the bootstrap gives the offset, or the offset between the two with an error covering
+   both."""
 
 from __future__ import annotations
 
@@ -34,16 +34,22 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import correlate, correlation_lags, fftconvolve, savgol_filter
 
+from rig.identify.imports.current_zeros import CurrentZeros
+
+ACCELERATION_WINDOW_S = 0.006  # [s] the Savitzky–Golay second derivative's window
 STEP_WINDOW_S = 0.02  # [s] averaging on each side of an edge (two 100 Hz ripple periods)
 # The detector's sample n compares samples ≥ n with those < n: it is centred at n − ½.
 DETECTOR_CENTRE = 0.5
 MIN_OPENINGS = 8
-FINE_SPAN_S = 0.25  # [s] searched about the coarse offset (clock drift over a capture)
+FINE_SPAN_S = 0.05  # [s] searched about the coarse line (good to a few ms)
 BLOCKS = 4
 COARSE_RATE_HZ = 500.0  # the coarse search's grid (the detector is 20 ms wide)
 RIPPLE_PERIOD_S = 0.01  # the pull's ripple at twice the 50 Hz mains
+RELAY_SEARCH_S = 0.012  # [s] a current-zero relay opens up to 10 ms after its command
+RELAY_KINDS = ("ideal", "current-zero")  # stops when commanded off; at the next current zero
+RELAY_DECISIVE = 0.95  # share of bootstrap replicates that decides the relay's kind
+EDGE_JITTER_S = 0.02  # [s] an edge's place against the laser before the fine search
 MAX_RATE_PPM = 6000.0  # an Uno's ceramic resonator: up to ±0.5 %
-USE_COUPLING = False
 GIVEN_OFFSET_SPAN_S = 0.05  # [s] searched about an offset the user gives
 BOOTSTRAP = 200
 DECISIVE_Z, DECISIVE_MARGIN = 5.0, 3.0
@@ -102,7 +108,7 @@ def _filled(displacement: np.ndarray) -> np.ndarray:
 
 
 def acceleration_of(displacement: np.ndarray, rate: float) -> np.ndarray:
-    window = max(7, round(0.006 * rate) | 1)
+    window = max(7, round(ACCELERATION_WINDOW_S * rate) | 1)
     return savgol_filter(_filled(displacement), window, 2, deriv=2, delta=1.0 / rate)
 
 
@@ -135,57 +141,95 @@ def _local_offset(steps: np.ndarray, rate: float, edges: np.ndarray, signs: np.n
     return best / rate, float(np.std(boot)) / rate
 
 
-def _coupling_choice(offset: float, rate_ppm: float, period: float, centre_s: float,
-                     max_offset_s: float,
-                     acceleration: np.ndarray, external: np.ndarray, laser_rate: float,
-                     coupling: tuple[np.ndarray, np.ndarray]) -> tuple[float, str]:
-    """Among offsets a whole forcing period apart (a periodic switching cannot tell them
-    apart), the one at which the pendulums' reaction, computed from the angle, best matches
-    what the laser says acts on the support besides the springs and the solenoid: the
-    external acceleration with its part synchronous with the forcing (the solenoid's pull)
-    removed. Compared as z-scores, r·√n, so short overlaps do not win by chance."""
-    times, reaction = coupling
-    laser_t = np.arange(len(acceleration)) / laser_rate
-    scale = 1.0 + 1e-6 * rate_ppm
-    # The reaction is slow (the pendulum's swing); noise is not: compare below ~5 Hz.
-    external = savgol_filter(external, max(7, round(0.2 * laser_rate) | 1), 2)
-    phase = np.mod((laser_t - offset) / scale, period) / period
-    bins = np.minimum((phase * 200).astype(np.int64), 199)
-    means = np.bincount(bins, weights=external, minlength=200) / np.maximum(
-        np.bincount(bins, minlength=200), 1)
-    left = external - means[bins]
-    count = int(max_offset_s / period) + 1
-    candidates, scores = [], []
-    for k in range(-count, count + 1):
-        trial = offset + k * period * scale
-        if abs(trial - centre_s) > max_offset_s:
-            continue
-        arduino_t = (laser_t - trial) / scale
-        inside = (arduino_t >= times[0]) & (arduino_t <= times[-1])
-        if inside.sum() < 100:
-            continue
-        predicted = np.interp(arduino_t[inside], times, reaction)
-        r = float(np.corrcoef(predicted, left[inside])[0, 1])
-        candidates.append(trial)
-        scores.append(r * np.sqrt(inside.sum()))
-    order = np.argsort(scores)[::-1]
-    if len(candidates) < 2:
-        return offset, ""
-    best, second = scores[order[0]], scores[order[1]]
-    if best > DECISIVE_Z and best - second > DECISIVE_MARGIN:
-        return candidates[order[0]], (f"; the offset was ambiguous by whole forcing periods "
-                                      f"({period:.4g} s) and the pendulum reaction chose it "
-                                      f"(z = {best:.1f} against {second:.1f})")
-    return offset, (f"; AMBIGUOUS by whole forcing periods ({period:.4g} s): the switching "
-                    f"is periodic over the overlap and the pendulum reaction is too weak to "
-                    f"choose (z = {best:.1f} against {second:.1f})")
+def _zero_placed(steps: np.ndarray, rate: float, zeros: CurrentZeros, openings: np.ndarray,
+                 centre: float, around: float, slope: float, rng: np.random.Generator
+                 ) -> tuple[float, float, float]:
+    """Offset at Arduino time `centre` (laser = e + offset + slope·(e − centre)) with the
+    openings placed on the current's next zero, searched from 12 ms before `around` to 3 ms
+    after; its error; and the share of bootstrap replicates in which placing them on the
+    zeros scores higher than at the commands. Placed on the zeros, the score is a staircase,
+    flat wherever no opening's command crosses a zero (over ms when the commands meet the
+    mains at few phases): every offset not worse than the best by two bootstrap errors of
+    the difference is as likely, the middle of that set is the estimate and its width a
+    uniform spread."""
+    grid = around + np.arange(-RELAY_SEARCH_S, 0.25 * RELAY_SEARCH_S, 1e-4)
+    commands = (openings + slope * (openings - centre))[:, None] + grid[None, :]
+    index = np.arange(len(steps))
+
+    def profile(events: np.ndarray) -> np.ndarray:
+        positions = events * rate + DETECTOR_CENTRE
+        inside = (positions >= 0) & (positions <= len(steps) - 1)
+        return -np.where(inside, np.interp(positions, index, steps), 0.0)
+
+    at_command, at_zero = profile(commands), profile(zeros.next_zero(commands))
+    picks = [rng.integers(0, len(openings), len(openings)) for _ in range(BOOTSTRAP)]
+    boot_command = np.array([at_command[p].sum(axis=0) for p in picks])
+    boot_zero = np.array([at_zero[p].sum(axis=0) for p in picks])
+    share = float(np.mean(boot_zero.max(axis=1) > boot_command.max(axis=1)))
+    best = int(np.argmax(at_zero.sum(axis=0)))
+    worse = boot_zero[:, best][:, None] - boot_zero
+    alike = np.mean(worse, axis=0) <= 2 * np.std(worse, axis=0)
+    alike[best] = True
+    lo, hi = best, best
+    while lo > 0 and alike[lo - 1]:
+        lo -= 1
+    while hi < len(grid) - 1 and alike[hi + 1]:
+        hi += 1
+    return (float(grid[lo] + grid[hi]) / 2, max(float(grid[hi] - grid[lo]), 1e-4)
+            / math.sqrt(12), share)
+
+
+def _relay_at_current_zero(steps: np.ndarray, acceleration: np.ndarray, rate: float,
+                           edges: np.ndarray, levels: np.ndarray, offset0: float, slope: float,
+                           rng: np.random.Generator
+                           ) -> tuple[float, float, float, float, float, float] | None:
+    """The openings of a relay that stops conducting at the current's next zero (zeros from
+    `CurrentZeros`, on conduction intervals placed by the ideal fit `offset0` + (1 + slope)·e).
+    The delays drift as the commands drift against the mains, which biases the ideal fit's
+    rate too: the zero-placed offset is found per block and a line through the blocks gives
+    offset and rate afresh (twice, the second on the first's rate). Returns (reference,
+    offset there, its error, slope, its error, the share of bootstrap replicates in which
+    the zero placement scores higher, over all openings on the fitted rate), or None when
+    the ripple is too weak to place the zeros."""
+    order = np.argsort(edges)
+    edges, levels = edges[order], levels[order]
+    laser = edges * (1.0 + slope) + offset0
+    intervals = [(float(laser[k]), float(laser[k + 1]) - 0.005) for k in range(len(edges) - 1)
+                 if levels[k] == 1 and levels[k + 1] == 0]
+    zeros = CurrentZeros.measure(acceleration, rate, intervals)
+    openings = edges[levels == 0]
+    if zeros is None or len(openings) < MIN_OPENINGS:
+        return None
+    blocks = np.array_split(np.arange(len(openings)),
+                            min(BLOCKS, max(1, len(openings) // MIN_OPENINGS)))
+    ideal = (offset0, slope)
+    fit = ideal
+    result: tuple[float, float, float, float, float] | None = None
+    for _ in range(2):
+        centres, offsets, errors = [], [], []
+        for block in blocks:
+            centre = float(np.mean(openings[block]))
+            offset, error, _ = _zero_placed(steps, rate, zeros, openings[block], centre,
+                                            ideal[0] + ideal[1] * centre, fit[1], rng)
+            centres.append(centre)
+            offsets.append(offset)
+            errors.append(error)
+        reference, offset, new_slope, offset_error, slope_error = _rate_line(
+            *map(np.array, (centres, offsets, errors)))
+        fit = (offset - new_slope * reference, new_slope)
+        result = (reference, offset, offset_error, new_slope, slope_error)
+    assert result is not None
+    _, _, share = _zero_placed(steps, rate, zeros, openings, result[0],
+                               ideal[0] + ideal[1] * result[0], fit[1], rng)
+    return (*result, share)
 
 
 def _rate_line(centres: np.ndarray, offsets: np.ndarray, errors: np.ndarray
                ) -> tuple[float, float, float, float, float]:
     """(reference time, offset there, slope, their standard errors) of a weighted line
     through the blocks' offsets, about the blocks' weighted centre; one block gives no
-    slope."""
+    slope. When the blocks scatter about the line more than their errors say, both errors
+    grow by the excess (the square root of the reduced χ², never below 1)."""
     weights = 1.0 / errors**2
     reference = float(np.sum(weights * centres) / np.sum(weights))
     offset = float(np.sum(weights * offsets) / np.sum(weights))
@@ -194,7 +238,11 @@ def _rate_line(centres: np.ndarray, offsets: np.ndarray, errors: np.ndarray
         return reference, offset, 0.0, offset_error, 0.0
     moment = float(np.sum(weights * (centres - reference) ** 2))
     slope = float(np.sum(weights * (centres - reference) * (offsets - offset))) / moment
-    return reference, offset, slope, offset_error, 1.0 / math.sqrt(moment)
+    excess = 1.0
+    if len(centres) > 2:
+        residual = offsets - offset - slope * (centres - reference)
+        excess = max(1.0, math.sqrt(float(np.sum(weights * residual**2)) / (len(centres) - 2)))
+    return reference, offset, slope, excess * offset_error, excess / math.sqrt(moment)
 
 
 def ripple_power(acceleration: np.ndarray, rate: float) -> np.ndarray:
@@ -209,9 +257,22 @@ def ripple_power(acceleration: np.ndarray, rate: float) -> np.ndarray:
     return np.abs(fftconvolve(acceleration * carrier, box, mode="same")) ** 2
 
 
-def _coarse(power: np.ndarray, rate: float, edge_times: np.ndarray, edge_levels: np.ndarray,
-            arduino_end: float, centre_s: float, span_s: float, max_rate_ppm: float,
-            period: float) -> tuple[float, float, float]:
+def _seen(displacement: np.ndarray, rate: float, window_s: float) -> np.ndarray:
+    """Samples whose filtered value rests on measured values only: not within the second
+    derivative's window and `window_s` of a missing one (bridged gaps put kinks there)."""
+    missing = np.isnan(displacement).astype(float)
+    reach = round((ACCELERATION_WINDOW_S + window_s) * rate)
+    near = fftconvolve(missing, np.ones(2 * reach + 1), mode="same")
+    return near < 0.5
+
+
+def _robust_spread(values: np.ndarray) -> float:
+    return 1.4826 * float(np.median(np.abs(values - np.median(values))))
+
+
+def _coarse(power: np.ndarray, valid: np.ndarray, rate: float, edge_times: np.ndarray,
+            edge_levels: np.ndarray, arduino_end: float, centre_s: float, span_s: float,
+            max_rate_ppm: float, period: float) -> tuple[float, float, float]:
     """(offset at the Arduino capture's start [s], rate difference) at which the laser's
     ripple power best follows the switching level the Arduino recorded, over its whole span:
     a laser that shows the coil conducting where the Arduino says off (before the drive
@@ -219,12 +280,15 @@ def _coarse(power: np.ndarray, rate: float, edge_times: np.ndarray, edge_levels:
     either capture saw the drive start or stop. A grid of offsets within `span_s` of
     `centre_s` and of rate differences within ±max_rate_ppm (the Uno's resonator can be off
     by 0.5 %, which over a long capture moves its end a forcing period). The third value:
-    how clearly the offset beats those a forcing `period` either side (a paired z over the
-    samples where the two templates differ, their correlation over one ripple period
-    allowed for; inf when not periodic)."""
+    how clearly the offset beats those a forcing `period` either side, as a z (√(2 ln Λ)):
+    Λ the likelihood ratio, on the samples where one says the coil conducts and the other
+    not, of the ripple power at the on and off levels with their scatter (Gaussian, the
+    samples correlated over the power's averaging); inf when not periodic."""
     decimate = max(1, round(rate / COARSE_RATE_HZ))
     coarse = power[: len(power) // decimate * decimate].reshape(-1, decimate).mean(axis=1)
-    coarse = coarse - np.median(coarse)
+    usable = valid[: len(valid) // decimate * decimate].reshape(-1, decimate).all(axis=1)
+    # Samples the laser did not see (dropouts, out of range, bridged) count for nothing.
+    coarse = np.where(usable, coarse - np.median(coarse[usable]), 0.0)
     coarse_rate = rate / decimate
     start = float(edge_times[0])
     duration = max(arduino_end - start, 1.0)
@@ -261,19 +325,50 @@ def _coarse(power: np.ndarray, rate: float, edge_times: np.ndarray, edge_levels:
 
     correlated = max(1.0, 2 * RIPPLE_PERIOD_S * coarse_rate)
     chosen = template(offset)
+    # Each edge is known to a line period only: the templates differ around every edge by
+    # that jitter, which says nothing about whole periods. Those samples are left out, so
+    # what counts is where the switching is not periodic (the drive's start and stop).
+    keep = usable.copy()
+    edges = edge_times[1:]
+    for k in (-1, 0, 1):
+        at = start + (edges - start) * (1.0 + r) + offset + k * period * (1.0 + r)
+        index = np.round(at * coarse_rate).astype(np.int64)
+        reach = math.ceil(EDGE_JITTER_S * coarse_rate)
+        for d in range(-reach, reach + 1):
+            inside = (index + d >= 0) & (index + d < len(keep))
+            keep[index[inside] + d] = False
+    high, low = (chosen > 0) & keep, (chosen < 0) & keep
+    if not high.any() or not low.any():
+        return offset, r, 0.0
+    level_on, level_off = float(np.median(coarse[high])), float(np.median(coarse[low]))
+    # Robust scatter: impacts and the drive's first pulls put rare large values in both.
+    spread_on = max(_robust_spread(coarse[high]), 1e-12)
+    spread_off = max(_robust_spread(coarse[low]), 1e-12)
+
+    def log_ratio(values: np.ndarray, said: float, other: float, said_spread: float,
+                  other_spread: float) -> float:
+        """Σ log p(values | as said) − log p(values | as the other says), Gaussian."""
+        return float(np.sum(((values - other) / other_spread) ** 2
+                            - ((values - said) / said_spread) ** 2) / 2
+                     + len(values) * math.log(other_spread / said_spread))
+
     z = math.inf
     for k in (-1, 1):
-        contribution = coarse * (chosen - template(offset + k * period * (1.0 + r)))
-        spread = math.sqrt(correlated * float(np.sum(contribution**2)))
-        z = min(z, float(np.sum(contribution)) / spread if spread > 0 else 0.0)
+        alias = template(offset + k * period * (1.0 + r))
+        # Where one says the coil conducts and the other not: which does the laser show?
+        says_on = keep & (chosen > 0) & (alias < 0)
+        says_off = keep & (chosen < 0) & (alias > 0)
+        ratio = (log_ratio(coarse[says_on], level_on, level_off, spread_on, spread_off)
+                 + log_ratio(coarse[says_off], level_off, level_on, spread_off, spread_on))
+        ratio /= correlated
+        z = min(z, math.copysign(math.sqrt(2 * abs(ratio)), ratio))
     return offset, r, z
 
 
 def align(edge_times: np.ndarray, edge_levels: np.ndarray, displacement: np.ndarray,
           laser_rate: float, max_offset_s: float, centre_s: float = 0.0, seed: int = 0,
-          coupling: tuple[np.ndarray, np.ndarray] | None = None,
-          support: tuple[float, float] = (0.0, 0.0),
-          max_rate_ppm: float = MAX_RATE_PPM, arduino_end: float | None = None) -> Alignment:
+          max_rate_ppm: float = MAX_RATE_PPM, arduino_end: float | None = None,
+          relay: str | None = None) -> Alignment:
     """Offset and rate of the laser clock against the Arduino's, from the switching edges
     (Arduino time; the first entry is the level at the start) and the laser's displacement
     samples (index / laser_rate = laser time). The offset is searched within `max_offset_s`
@@ -281,7 +376,8 @@ def align(edge_times: np.ndarray, edge_levels: np.ndarray, displacement: np.ndar
     rate difference within ±max_rate_ppm. `coupling`: (Arduino times, the support
     acceleration the pendulums' reaction causes), to choose between offsets a forcing period
     apart when the switching is periodic; `support`: (k/ΣM [1/s²], c/ΣM [1/s]) of the
-    support, to turn the laser's motion into the acceleration acting on it. Raises
+    support, to turn the laser's motion into the acceleration acting on it. `relay`: the
+    relay's kind when the user knows it (`RELAY_KINDS`), else told from the data. Raises
     ValueError, saying why, when the data do not determine the offset."""
     edges, levels = edge_times[1:], edge_levels[1:]
     on = edges[levels == 1]
@@ -292,12 +388,21 @@ def align(edge_times: np.ndarray, edge_levels: np.ndarray, displacement: np.ndar
                          "them")
     rng = np.random.default_rng(seed)
     acceleration = acceleration_of(displacement, laser_rate)
-    steps = step_response(acceleration, laser_rate)
+    # A step window over a bridged gap carries no evidence (and the gap's kinks look like
+    # steps): there the detector reads 0.
+    steps = np.where(_seen(displacement, laser_rate, STEP_WINDOW_S),
+                     step_response(acceleration, laser_rate), 0.0)
     end = float(edges[-1]) if arduino_end is None else arduino_end
     period = float(np.median(np.diff(on))) if len(on) > 2 else 0.0
-    periodic = period > 0 and np.ptp(np.diff(on)) < 0.05 * period
+    # Periodic when nearly all cycles are (a lost line or a noise burst can break one).
+    periodic = period > 0 and float(np.mean(np.abs(np.diff(on) - period) < 0.05 * period)) > 0.9
+    if periodic:
+        # Over all the cycles, not one: a single interval is only known to a line period.
+        period = float(on[-1] - on[0]) / round(float(on[-1] - on[0]) / period)
     coarse_at_start, coarse_rate, alias_z = _coarse(
-        ripple_power(acceleration, laser_rate), laser_rate, edge_times, edge_levels, end,
+        ripple_power(acceleration, laser_rate),
+        _seen(displacement, laser_rate, 2 * RIPPLE_PERIOD_S), laser_rate,
+        edge_times, edge_levels, end,
         centre_s, max_offset_s, max_rate_ppm, period if periodic else 0.0)
     coarse = coarse_at_start + coarse_rate * (float(edges[0]) - float(edge_times[0]))
     # On the coarse rate the edges drift no more than a few ms against the laser; the fine
@@ -333,6 +438,50 @@ def align(edge_times: np.ndarray, edge_levels: np.ndarray, displacement: np.ndar
     slope = coarse_rate + slope_s * (1.0 + coarse_rate)
     slope_error *= 1.0 + coarse_rate
     offset0 = offset - slope * reference  # at Arduino time 0
+    relay_note = "the relay stops conducting when commanded off (the data do not say)"
+    if relay is not None and relay not in RELAY_KINDS:
+        raise ValueError(f"unknown relay kind {relay!r}; choose from {', '.join(RELAY_KINDS)}")
+    zero_fit = None
+    if relay != "ideal":
+        zero_fit = _relay_at_current_zero(steps, acceleration, laser_rate, edges, levels,
+                                          offset0, slope, rng)
+    if relay == "current-zero" and zero_fit is None:
+        raise ValueError("the ripple is too weak to place the current's zeros, which a "
+                         "current-zero relay's openings need")
+    if relay == "ideal":
+        relay_note = "the relay stops conducting when commanded off (given)"
+    if zero_fit is not None and relay == "current-zero":
+        zero_reference, zero_offset, zero_error, zero_slope, zero_slope_error, _ = zero_fit
+        reference, offset, offset_error = zero_reference, zero_offset, zero_error
+        slope, slope_error = zero_slope, zero_slope_error
+        relay_note = "the relay stops conducting at the current's next zero (given)"
+    elif zero_fit is not None:
+        zero_reference, zero_offset, zero_error, zero_slope, zero_slope_error, share = zero_fit
+        ideal_at_reference = offset + slope * (zero_reference - reference)
+        if share >= RELAY_DECISIVE:
+            reference, offset, offset_error = zero_reference, zero_offset, zero_error
+            slope, slope_error = zero_slope, zero_slope_error
+            relay_note = (
+                "the relay stops conducting at the current's next zero (it scores higher in "
+                f"{100 * share:.0f} % of bootstrap replicates; openings placed on the zeros "
+                "the ripple shows)")
+        elif share > 1.0 - RELAY_DECISIVE:
+            # The data do not tell the relays apart: the offset between, with both covered.
+            reference = zero_reference
+            offset = 0.5 * (ideal_at_reference + zero_offset)
+            offset_error = math.sqrt(offset_error**2 + zero_error**2
+                                     + (0.5 * (zero_offset - ideal_at_reference)) ** 2)
+            slope_error = math.hypot(slope_error, zero_slope_error, 0.5 * (zero_slope - slope))
+            slope = 0.5 * (slope + zero_slope)
+            relay_note = (
+                "the relay could stop when commanded off or at the current's next zero (the "
+                f"latter scores higher in {100 * share:.0f} % of bootstrap replicates): the "
+                "offset between the two, its error covering both (give --relay if known)")
+        else:
+            relay_note = (
+                "the relay stops conducting when commanded off (at the current's next zero "
+                f"it scores higher in only {100 * share:.0f} % of bootstrap replicates)")
+        offset0 = offset - slope * reference
     # The closings' lag behind the openings, both on the fitted rate (reported, not used).
     scale = 1.0 + slope
     closing_lag, closing_error = math.nan, math.nan
@@ -345,42 +494,25 @@ def align(edge_times: np.ndarray, edge_levels: np.ndarray, displacement: np.ndar
                                 min(0.05, fine_span), rng)
         closing_lag = at_close[0] - at_open[0]
         closing_error = math.hypot(at_close[1], at_open[1])
-    note = ""
     # Only an alias inside the span searched can be confused with the offset found.
     alias_searched = any(abs(coarse_at_start + k * period - centre_s) <= max_offset_s
                          for k in (-1, 1))
     ambiguous = periodic and alias_searched and alias_z < DECISIVE_Z
-    # The pendulums' reaction picked wrong periods with confidence on captures from other
-    # set-ups (a pendulum locked to the forcing reacts periodically too): without the drive's
-    # start or stop in the data the import refuses rather than guess.
-    if ambiguous and (coupling is None or not USE_COUPLING):
+    if ambiguous:
         raise ValueError(
             f"the offset between the captures is ambiguous by whole forcing periods "
             f"({period:.4g} s): the switching is periodic over the overlap and neither "
-            "capture saw the drive start or stop; give --offset (the Arduino capture's start "
+            "capture shows the drive start or stop clearly enough (z = "
+            f"{alias_z:.1f} < {DECISIVE_Z:g}); give --offset (the Arduino capture's start "
             f"after the laser's [s], to within {1e3 * GIVEN_OFFSET_SPAN_S:.0f} ms) or start "
             "the drive inside both captures")
-    if ambiguous and coupling is not None and USE_COUPLING:
-        filled = _filled(displacement)
-        window = max(7, round(0.006 * laser_rate) | 1)
-        y = savgol_filter(filled, window, 2, delta=1.0 / laser_rate)
-        ydot = savgol_filter(filled, window, 2, deriv=1, delta=1.0 / laser_rate)
-        external = acceleration + support[0] * (y - np.mean(y)) + support[1] * ydot
-        chosen, note = _coupling_choice(offset0, 1e6 * slope, period, centre_s, max_offset_s,
-                                        acceleration, external, laser_rate, coupling)
-        if "AMBIGUOUS" in note:
-            raise ValueError(
-                "the offset between the captures is" + note.split("AMBIGUOUS", 1)[1]
-                + "; give --offset (the Arduino capture's start after the laser's [s], to "
-                f"within {1e3 * GIVEN_OFFSET_SPAN_S:.0f} ms)")
-        offset += chosen - offset0
     return Alignment(
         reference, offset, offset_error, 1e6 * slope, 1e6 * slope_error, len(openings),
         closing_lag_s=closing_lag, closing_lag_stderr_s=closing_error,
         ambiguous_period_s=0.0,
         method=f"the support's acceleration step down at {len(openings)} relay openings "
-        f"(step detector, {len(blocks)} blocks, bootstrap over edges), assuming the relay "
-        "stops conducting when commanded off"
+        f"(step detector, {len(blocks)} blocks, bootstrap over edges), {relay_note}"
         + (f"; the closings' step comes {1e3 * closing_lag:.2f} ± {1e3 * closing_error:.2f} "
            "ms later (the pull's build-up)" if math.isfinite(closing_lag) else "")
-        + note)
+        + (f"; a forcing period either side fits worse by z = {alias_z:.1f} (the ripple "
+           "where one capture shows the drive start or stop)" if periodic else ""))

@@ -9,10 +9,13 @@ and turned into a session.
   instrument config or an option), minus the laser's zero (an option, else the median of the
   first second: the support at rest before a run). Sample times are index / measuring rate.
 - Time of the Arduino's lines: from their millisecond stamps and line numbers, on the
-  loop's steady pace (`pacing`).
+  loop's steady pace (`pacing`); the board's kind (an Uno's millis() that skips a value in
+  42, or one that counts every ms) told from the stamps themselves (`board_kind`).
 - Clock: the two captures start at unrelated moments; `alignment.align` finds the offset and
-  rate between them from the support's acceleration steps at relay openings. The session is put
-  on the laser's clock (a quartz; the Uno's ceramic resonator is off by up to ±0.5 %).
+  rate between them from the coil's 100 Hz ripple and the support's acceleration steps at
+  relay openings, searched about the captures' start difference (or the user's offset). The
+  session is put on the laser's clock (a quartz; the Uno's ceramic resonator is off by up to
+  ±0.5 %).
 - Waveform (optional): the generator's point file and point rate give the exact switching
   edges; they are aligned on the sampled switching signal and written as exact edges."""
 
@@ -24,7 +27,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from drivers.encoder import AngleUnwrapper, LegacyLineDecoder, millis_skip_test
 from drivers.ild1700 import BinaryValueDecoder, digits_to_mm, flags_of
@@ -32,8 +34,6 @@ from rig.identify.imports.alignment import GIVEN_OFFSET_SPAN_S, Alignment, align
 from rig.identify.imports.pacing import paced_times
 from rig.identify.initial import rest_level
 from rig.identify.measured import Signal, switching_edges
-from rig.model import RigModel
-from rig.model import integrator as core
 from rig.session_data import (
     LASER_OK,
     AngleStream,
@@ -223,22 +223,6 @@ def exact_switching(edge_times: np.ndarray, edge_levels: np.ndarray) -> Switchin
     return SwitchingStream(np.array(times), np.array(levels, dtype=np.uint8))
 
 
-def pendulum_reaction(model: RigModel, time: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """The support acceleration the swinging pendulums cause, −(Ds θ̈ + Dc θ̇²)/ΣM, from an
-    angle measured from the hanging position."""
-    rate = 1.0 / float(np.median(np.diff(time)))
-    window = max(7, round(0.05 * rate) | 1)
-    uniform = np.arange(time[0], time[-1], 1.0 / rate)
-    theta = np.interp(uniform, time, angle) + model.hanging_angle
-    theta_dot = savgol_filter(theta, window, 3, deriv=1, delta=1.0 / rate)
-    theta_ddot = savgol_filter(theta, window, 3, deriv=2, delta=1.0 / rate)
-    c = model.core_vector
-    phi = c[core.PHI]
-    ds = c[core.M1L1] * np.sin(theta + phi) + c[core.M2L2] * np.sin(theta - phi)
-    dc = c[core.M1L1] * np.cos(theta + phi) + c[core.M2L2] * np.cos(theta - phi)
-    return np.interp(time, uniform, -(ds * theta_ddot + dc * theta_dot**2) / c[core.SUM_M])
-
-
 def import_legacy(
     arduino: str | Path | None,
     laser: str | Path | None,
@@ -246,18 +230,18 @@ def import_legacy(
     waveform: SwitchingWaveform | None = None,
     max_offset_s: float = 30.0,
     switching_threshold: int = 512,
-    model: RigModel | None = None,
     arduino_clock_ppm: float | None = None,
     offset_s: float | None = None,
+    relay: str | None = None,
 ) -> tuple[SessionData, ImportReport, Alignment | None]:
-    """A session from legacy captures (either alone, or both, aligned). `model`: the rig's,
-    for the pendulums' reaction that settles a periodic switching's ambiguity.
+    """A session from legacy captures (either alone, or both, aligned).
     `arduino_clock_ppm`: how fast the board's clock runs [ppm], for an Arduino capture
     alone (with the laser capture the alignment measures it; the import reports it as
     `arduino_clock_ppm`, for the board's other captures). `offset_s`: how much later the
     Arduino capture started than the laser's [s], when the user knows it (to within
     `GIVEN_OFFSET_SPAN_S`); else the offset is searched within `max_offset_s` of the captures
-    starting together."""
+    starting together. `relay`: "ideal" or "current-zero" when the user knows the relay's
+    kind, else told from the data."""
     if arduino is None and laser is None:
         raise ValueError("give the Arduino text, the laser bytes, or both")
     if waveform is not None and arduino is None:
@@ -293,27 +277,13 @@ def import_legacy(
         metres = np.where(laser_capture.flags == LASER_OK, metres, np.nan)
         grid = np.full(int(laser_capture.index.max()) + 1, np.nan)
         grid[laser_capture.index] = metres
-        coupling = None
-        if model is not None:
-            rough = AngleUnwrapper(LEGACY_COUNTS_PER_REV, 0.0, 1).convert(
-                arduino_capture.counts)
-            resolution = 2 * math.pi / LEGACY_COUNTS_PER_REV
-            rest, _ = rest_level(Signal("angle", angle_time, rough, resolution / math.sqrt(12),
-                                        resolution))
-            coupling = (angle_time, pendulum_reaction(model, angle_time, rough - rest))
-        support = (0.0, 0.0)
-        if model is not None:
-            total = model.core_vector[core.SUM_M]
-            support = (model.values["spring.stiffness"] / total,
-                       model.values["viscous_y.c"] / total)
         # Laser time 0 is its first value, Arduino time runs from the board's reset: the
         # offset is near the difference between the captures' starts (or the user's).
         start_after_laser = 0.0 if offset_s is None else offset_s
         centre = start_after_laser - float(angle_time[0])
         span = max_offset_s if offset_s is None else GIVEN_OFFSET_SPAN_S
         alignment = align(edge_t, edge_l, grid, laser_settings.rate_hz, span, centre,
-                          coupling=coupling, support=support,
-                          arduino_end=float(angle_time[-1]))
+                          arduino_end=float(angle_time[-1]), relay=relay)
         report.notes["alignment"] = alignment.as_dict()
         report.notes["arduino_clock_ppm"] = alignment.arduino_clock_ppm
         report.notes["arduino_clock_stderr_ppm"] = alignment.rate_stderr_ppm
