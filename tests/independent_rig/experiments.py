@@ -73,10 +73,10 @@ class Capture:
             1.0 + 1e-6 * s.arduino_ppm)
 
     def laser_time(self, plant_s: np.ndarray) -> np.ndarray:
-        """Laser time (value index / nominal rate; the cut first value is index 0)."""
+        """Laser time (value index / nominal rate, the first whole value index 0: the half
+        value the capture starts inside is junk to the decoder and takes no place)."""
         s = self.setup
-        return 1.0 / s.laser_rate_hz + (np.asarray(plant_s) - s.laser_start_s) * (
-            1.0 + 1e-6 * s.laser_ppm)
+        return (np.asarray(plant_s) - s.laser_start_s) * (1.0 + 1e-6 * s.laser_ppm)
 
     def offset_at(self, arduino_s: float) -> float:
         """Laser time minus Arduino time of one event, at this Arduino time [s]."""
