@@ -28,7 +28,7 @@ def test_lorenz_x_component_over_several_trajectories() -> None:
     0.72 (`python -m benchmarks.lyapunov`: mean 0.875, 3.5 % under Sprott's value, the
     known bias of Rosenstein's slope on a record this short). So the check is on a sample:
     its median within 10 %, and the reported uncertainties as large as the estimates' actual
-    errors (the median error under two reported uncertainties; there 0.8), without being
+    errors (the median error under two reported uncertainties; there 0.7), without being
     so wide that they cover anything."""
     dt = 0.01
     estimates = [
