@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +27,7 @@ from scipy.interpolate import CubicSpline
 from rig.model import RigModel, Simulation
 from rig.model.simulation import SwitchingInput
 from sim_devices.clock import PlantClock
-from sim_devices.config import PlantConfig
+from sim_devices.config import Flick, PlantConfig
 
 # How far back the relay terms see the commanded edges; delays they add must stay below it.
 RELAY_TERM_LOOKBACK_S = 0.1
@@ -111,19 +112,24 @@ class Plant:
         self._drives: list[DriveChange] = [DriveChange(0.0, None)]
         self._commanded = _EdgeHistory()
         self._conducting = _EdgeHistory()
-        self._pending_kicks = sorted(
-            (f.at_s, f.dtheta_dot_rad_s) for f in config.flicks if f.at_s is not None
-        )
-        self._kicks_after_on = [  # scheduled when the output first goes on
-            (f.after_output_on_s, f.dtheta_dot_rad_s)
-            for f in config.flicks if f.after_output_on_s is not None
-        ]
-        self._output_was_on = False
+        self._schedule(config.flicks, 0.0)
         self._kicks: list[tuple[float, float]] = []
         self._drive_log: list[tuple[float, bool]] = []
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.error: BaseException | None = None  # what stopped the thread, if anything
+
+    def _schedule(self, flicks: Sequence[Flick], since: float) -> None:
+        """`flicks` as the plant's, from plant time `since`: those at a time from then on,
+        those after the output's first switch-on from the next one."""
+        self._pending_kicks = sorted(
+            (f.at_s, f.dtheta_dot_rad_s) for f in flicks if f.at_s is not None and f.at_s >= since
+        )
+        self._kicks_after_on = [  # scheduled when the output first goes on
+            (f.after_output_on_s, f.dtheta_dot_rad_s)
+            for f in flicks if f.after_output_on_s is not None
+        ]
+        self._output_was_on = False
 
     # ------------------------------------------------------------------ running
     def start(self) -> None:
@@ -289,6 +295,26 @@ class Plant:
             self._pending_kicks.append((effective, delta_theta_dot))
             self._pending_kicks.sort()
             return effective
+
+    def reset(self, flicks: Sequence[Flick] = ()) -> float:
+        """The rig put back as it started (hanging at rest, or the config's initial state),
+        from the time its output and current are off, with `flicks` as its flicks from then on
+        (a campaign's next run, without a new plant). Returns that plant time. Refused while
+        the output is on."""
+        with self._lock:
+            last = self._drives[-1]
+            if last.signal is not None:
+                raise RuntimeError("the generator's output is on: the plant is not put to rest")
+            # Past the switch-off and any late relay opening it causes: the current is off.
+            self.advance_to(last.time + RELAY_TERM_LOOKBACK_S)
+            initial = self.config.initial_state
+            self._sim.reset_state(
+                self.model.rest_state() if initial is None else np.array(initial)
+            )
+            self._ring[self._latest % self._capacity] = self._sim.state
+            since = self._latest * self._dt
+            self._schedule(flicks, since)
+            return since
 
     # ------------------------------------------------------------------ outputs
     def states_at(self, times: np.ndarray) -> np.ndarray:

@@ -86,6 +86,14 @@ class Simulation:
         self._p = model.term_vector
         self._reset_modes()
 
+    def reset_state(self, state: np.ndarray) -> None:
+        """Go on from `state` at the current time, the relay open (a rig put back by hand)."""
+        self.state = np.array(state, dtype=float)
+        self.relay_on = False
+        self.state[4] = 0.0
+        self._h = min(self._h, 1e-4)
+        self._reset_modes()
+
     def kick(self, delta_theta_dot: float) -> None:
         """A flick of the hand: add to θ̇ instantly."""
         self.state[3] += delta_theta_dot

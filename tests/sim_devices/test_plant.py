@@ -184,3 +184,36 @@ def test_a_flick_after_output_on_and_the_mains_phase_at_switch_on(
     assert plant.truth().kicks == [(pytest.approx(on + 0.2), 5.0)]
     with pytest.raises(ValueError, match="either at_s or after_output_on_s"):
         Flick(at_s=1.0, after_output_on_s=1.0, dtheta_dot_rad_s=1.0)
+
+
+def test_reset_puts_the_plant_back_at_rest_with_new_flicks(
+    model: RigModel, waveform: SwitchingWaveform
+) -> None:
+    """A campaign's next run on the same plant: after a driven, flicked run and output-off the
+    plant is put back hanging at rest, and the new flick falls that long after the next
+    switch-on (at the set mains phase again), as on a fresh plant."""
+    phase = 1.0
+    config = PlantConfig(flicks=(Flick(after_output_on_s=0.2, dtheta_dot_rad_s=5.0),),
+                         output_on_mains_phase_rad=phase)
+    plant = Plant(model, config, PlantClock())
+    on = plant.set_drive(waveform, 0.0)
+    with pytest.raises(RuntimeError, match="output is on"):
+        plant.reset()
+    plant.set_drive(None, on + 1.0)
+    plant.advance_to(on + 1.5)
+    moved = plant.states_at(np.array([on + 1.5]))[0, :4] - model.rest_state()[:4]
+    assert np.abs(moved).max() > 1e-3  # driven and flicked: away from rest
+    since = plant.reset([Flick(after_output_on_s=0.3, dtheta_dot_rad_s=-7.0)])
+    assert since >= on + 1.0
+    assert plant.states_at(np.array([since]))[0] == pytest.approx(model.rest_state())
+    assert [k for k in plant.kicks() if k[0] >= since] == []  # scheduled at the next switch-on
+    plant.advance_to(since + 0.5)
+    quiet = plant.states_at(np.linspace(since, since + 0.5, 50))
+    assert np.abs(quiet - model.rest_state()).max() < 1e-9  # at rest, undriven, stays there
+    again = plant.set_drive(waveform, since + 0.5)
+    omega = 2 * np.pi * model.values["supply.frequency"]
+    assert np.cos(omega * again + model.values["supply.phase"] - phase) == pytest.approx(1.0)
+    assert [k for k in plant.kicks() if k[0] >= since] == [(pytest.approx(again + 0.3), -7.0)]
+    plant.advance_to(again + 0.4)
+    theta_dot = plant.states_at(np.array([again + 0.3 - 1e-3, again + 0.3 + 1e-3]))[:, 3]
+    assert theta_dot[1] - theta_dot[0] == pytest.approx(-7.0, abs=0.3)
