@@ -5,7 +5,8 @@ none). Target: under 2 s per run on this machine.
 A run's overhead is its wall time (session set-up, recording, shutdown, classification, the
 state and the map written) less its recording time ((lead-in + duration) / speed). Where it
 goes, from each recording's events on the host clock: `setup` from the run's start to the
-lead-in's start (guardian, twins, upload, laser and encoder opened), `shutdown` from
+lead-in's start (guardian, upload, laser and encoder opened; the twins' process is
+the campaign's, started once before the first run), `shutdown` from
 output-off to the session's end (relay confirmed off, streams stopped, file closed, guardian
 ended) and `after` from there to the run's classification saved.
 

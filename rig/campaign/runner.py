@@ -7,7 +7,13 @@ recording is complete is classified and never run again; a run cut short has its
 recovered (kept as an attempt) and is run again.
 
 Between runs no session runs and the output is off (each session switched it off on its way
-out; after a kill, that session's guardian did)."""
+out; after a kill, that session's guardian did).
+
+On the twins, one process of them serves the whole campaign (starting and closing one per run
+cost more than a run's recording at 8×): each session addresses them as it would a rig's
+instruments, and before each run their plant is put back at rest with that run's flick and
+their supply is set. Killed, the campaign leaves them to its running session's guardian, as a
+session leaves its own (`sim_devices.twin_process`)."""
 
 from __future__ import annotations
 
@@ -46,7 +52,8 @@ from rig.config.loading import load_toml_config
 from rig.recording import read_session
 from rig.recording.writer import part_path_for
 from rig.session.config import SessionConfig, load_session_config
-from rig.session.runner import SessionResult, SessionRunner, thermal_label
+from rig.session.instruments import TwinAddresses, with_twin_addresses
+from rig.session.runner import TWINS_LOG, SessionResult, SessionRunner, thermal_label
 from rig.session.stopping import StopControl, StopRequested, signals_request_stop
 from rig.session.thermal import (
     SessionLockedError,
@@ -55,6 +62,7 @@ from rig.session.thermal import (
     ThermalConfig,
 )
 from sim_devices.config import Flick
+from sim_devices.twin_process import TwinProcess, TwinProcessError
 
 CONFIG_COPY = "campaign.toml"
 RUNS_FOLDER = "runs"
@@ -160,7 +168,7 @@ class CampaignRunner:
         self.console = console or terminal_console()
         self.template = _check_template(config)
         self.speed = self.template.speed
-        self.on_twins = self.template.uses_twins
+        self._twins: TwinProcess | None = None  # the campaign's, while it runs on the twins
         self.angle_deg = self._angle()
         self.progress = CampaignProgress(f"campaign {config.name}", self.console, live)
         self._stop = StopControl(None)
@@ -189,15 +197,18 @@ class CampaignRunner:
                 # The analysis's imports once, before the first run rather than after it.
                 importlib.import_module("rig.analysis.report")
                 self._settle_leftovers()
-                for record in self.state.runs:
-                    if record.status == "done":
-                        continue
-                    self._raise_if_stopped()
-                    self._run(record)
+                with self._twins_running():
+                    for record in self.state.runs:
+                        if record.status == "done":
+                            continue
+                        self._raise_if_stopped()
+                        self._run(record)
             except CampaignStopped as stopped:
                 reason, signal_name = str(stopped), stopped.signal_name
             except OperatorGone as error:
                 reason = f"stopped: {error}"
+            except TwinProcessError as error:  # not started, or gone between runs
+                reason = f"stopped: the twins failed: {error}"
             finally:
                 self.state.stops.append({"reason": reason, "at": time.strftime("%FT%T")})
                 save_state(self.state, self.folder)
@@ -210,6 +221,25 @@ class CampaignRunner:
         return CampaignOutcome(
             self.folder, done, len(self.state.runs), failed, map_path, reason, signal_name
         )
+
+    @property
+    def twins(self) -> TwinProcess | None:
+        """The campaign's twins while it runs on them (tests read their plant's truth)."""
+        return self._twins
+
+    @contextlib.contextmanager
+    def _twins_running(self) -> Iterator[None]:
+        """The twins' process for the whole campaign, if its template runs on the twins."""
+        if not self.template.uses_twins:
+            yield
+            return
+        log_file = self.config.thermal.state_dir.expanduser() / TWINS_LOG
+        with TwinProcess(self.template.twins_config, log_file=log_file) as twins:
+            self._twins = twins
+            try:
+                yield
+            finally:
+                self._twins = None
 
     def request_stop(self, reason: str) -> None:
         """Stop at the next chance (between runs, or the running session cleanly)."""
@@ -365,10 +395,12 @@ class CampaignRunner:
         self._estimate(resting=False)
 
     def _set_supply(self, run: Run) -> dict[str, Any] | None:
-        """The voltage by hand (prompted when it changes); None for the supply twin, which is
-        set once the session's twins run."""
+        """The voltage: on the supply twin, or by hand (prompted when it changes)."""
         if self.config.supply.kind == "programmable":
-            return None
+            assert self._twins is not None  # _check_template: only the twins have one
+            twin_supply: SupplyVoltage = self._twins.supply
+            reported = twin_supply.set_voltage(run.voltage_v)
+            return _supply_record(twin_supply, run.voltage_v, reported)
         if self._variac is None:
             self._variac = VariacSupply(self._answers, self.progress.say)
         if self._variac_at != run.voltage_v:
@@ -398,26 +430,24 @@ class CampaignRunner:
             "output": path,
             "thermal": self._thermal(),
         }
-        if self.template.twins is not None:
-            twins = self.template.twins_config
-            # The run's flick, at exactly that plant time after the output goes on (with 0, at
-            # the forcing's first edge, as the sweep flicks), instead of the twins' own.
-            flick = Flick(
-                after_output_on_s=config.flick.after_output_on_s, dtheta_dot_rad_s=run.flick_rad_s
-            )
-            plant = twins.plant.model_copy(update={"flicks": (flick,)})
-            update["twins"] = twins.model_copy(update={"plant": plant})
-        return self.template.model_copy(update=update)
+        session = self.template.model_copy(update=update)
+        if self._twins is None:
+            return session
+        # The campaign's twins, addressed by their ports at their speed.
+        twins = self._twins
+        addresses = TwinAddresses(twins.encoder_port, twins.laser_port, twins.awg_resource)
+        session = with_twin_addresses(session, addresses, self.template.twins_config)
+        return session.model_copy(update={"twins": None, "time_scale": self.speed})
 
     def _session(self, record: RunRecord, supply: dict[str, Any] | None) -> SessionResult:
         run = record.run
         path = self._session_path(run)
         config = self._session_config(run, path)
+        flicks_from = self._plant_at_rest(run)
         record.status, record.session = "running", self._relative(path)
         save_state(self.state, self.folder)
         log = (self.folder / RUNS_FOLDER / f"{run.run_id}.log").open("a", encoding="utf-8")
         ended = threading.Event()
-        holder: dict[str, Any] = {"supply": supply}
         metadata = {
             "campaign": self.config.name,
             "campaign_run": run.run_id,
@@ -425,17 +455,11 @@ class CampaignRunner:
             "flick_rad_s": f"{run.flick_rad_s:g}",
             "subtended_angle_deg": f"{self.angle_deg:g}",
         }
-        if supply is not None:  # by hand; the supply twin's voltage the runner reads itself
+        if supply is not None:
             metadata["supply_voltage_v"] = repr(supply["reported_v"])
             metadata["supply_set_by"] = supply["identity"]
-
-        def on_twins(twins: Any) -> None:
-            holder["twins"] = twins
-            if self.config.supply.kind == "programmable":
-                twin_supply: SupplyVoltage = twins.supply
-                holder["supply"] = _supply_record(
-                    twin_supply, run.voltage_v, twin_supply.set_voltage(run.voltage_v)
-                )
+        if self._twins is not None:  # addressed by ports, the session cannot tell
+            metadata["simulated"] = "true"
 
         runner = SessionRunner(
             config,
@@ -443,7 +467,6 @@ class CampaignRunner:
             live=False,
             marks=io.StringIO(""),
             stop=self._session_stop,
-            on_twins=on_twins if self.on_twins else None,
             metadata=metadata,
         )
         recording_s = (config.lead_in_s + config.duration_s) / self.speed
@@ -452,7 +475,7 @@ class CampaignRunner:
             recording_until_monotonic=time.monotonic() + recording_s + 2.0,
         )
         flicker = threading.Thread(
-            target=self._flick, args=(runner, run, holder, ended), daemon=True
+            target=self._flick, args=(runner, run, flicks_from, ended), daemon=True
         )
         flicker.start()
         if self._on_session is not None:
@@ -476,21 +499,33 @@ class CampaignRunner:
         finally:
             ended.set()
             flicker.join(timeout=2.0)
-            record.supply = holder["supply"]
+            record.supply = supply
             log.close()
 
+    def _plant_at_rest(self, run: Run) -> float:
+        """On the twins, their plant back at rest with this run's flick, at exactly that plant
+        time after the output goes on (with 0, at the forcing's first edge, as the sweep
+        flicks); returns the plant time from which it is so (0 off the twins)."""
+        if self._twins is None:
+            return 0.0
+        flick = Flick(
+            after_output_on_s=self.config.flick.after_output_on_s, dtheta_dot_rad_s=run.flick_rad_s
+        )
+        return float(self._twins.plant.reset([flick]))
+
     def _flick(
-        self, runner: SessionRunner, run: Run, holder: dict[str, Any], ended: threading.Event
+        self, runner: SessionRunner, run: Run, flicks_from: float, ended: threading.Event
     ) -> None:
-        """On the twins the plant flicks `after_output_on_s` after its drive goes on (its config
-        says so); on the rig the operator is asked then. Either way an event in the recording
-        says when."""
+        """On the twins the plant flicks `after_output_on_s` after its drive goes on (set by
+        `_plant_at_rest`); on the rig the operator is asked then. Either way an event in the
+        recording says when."""
         while not runner.status.output_on:
             if ended.wait(0.005):
                 return
-        twins = holder.get("twins")
+        twins = self._twins
         if twins is not None:
-            while not (kicks := twins.plant.kicks()):  # scheduled once the plant's drive is on
+            # Scheduled once the plant's drive is on; the earlier runs' flicks are before.
+            while not (kicks := [k for k in twins.plant.kicks() if k[0] >= flicks_from]):
                 if ended.wait(0.005):
                     return
             at = kicks[0][0]

@@ -145,7 +145,7 @@ class SessionRunner:
         `config_text` is kept with the recording (default: the config as JSON); `marks` is
         where typed marks come from (default stdin); `stop` lets a caller end the session;
         `on_twins(twins)` is called once the twins run, with their
-        `sim_devices.TwinProcess` (tests inject faults, a campaign sets the supply);
+        `sim_devices.TwinProcess` (tests inject faults or set the supply);
         `metadata` is added to the recording's (a campaign's run, the supply voltage as set),
         over the runner's own entries."""
         self.config = config

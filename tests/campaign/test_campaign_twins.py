@@ -1,4 +1,4 @@
-"""A campaign on the twins (a process of their own for each run's session), end to end: every
+"""A campaign on the twins (one process of them for the campaign), end to end: every
 run recorded and classified, the thermal budget's rest kept between runs, the flick given
 through the twins' plant at output-on, the supply twin set per voltage (the recording's supply
 voltage, and the plant really driven at it), and a map that reads back as `rig sweep`'s
@@ -17,6 +17,7 @@ from rig.analysis.sweep import CSV_COLUMNS, read_map_csv
 from rig.campaign.plan import Run
 from rig.campaign.runner import CampaignRunner, load_campaign, start_campaign
 from rig.recording import read_session
+from rig.session.runner import SessionRunner
 from rig.session_data import SessionData
 from tests.campaign.campaign_helpers import write_twin_campaign
 
@@ -45,8 +46,22 @@ def test_campaign_on_twins_completes_with_the_budgets_rest(tmp_path: Path) -> No
     start_campaign(config_path, folder)
     config, state = load_campaign(folder)
     output = io.StringIO()
-    runner = CampaignRunner(config, state, folder, console=Console(file=output), live=False)
+    truths, handles = [], []
+
+    def before_session(_session: SessionRunner, run: Run) -> None:
+        twins = runner.twins
+        assert twins is not None
+        twins.keep_at_close("plant.truth")
+        handles.append(twins)
+        if run.run_id != state.runs[0].run.run_id:
+            truths.append(twins.plant.truth())
+
+    runner = CampaignRunner(
+        config, state, folder, console=Console(file=output), live=False, on_session=before_session
+    )
     outcome = runner.run()
+    assert runner.twins is None
+    truths.append(handles[-1].plant.truth())  # kept at their close
     assert outcome.stop_reason == "completed", output.getvalue()
     assert (outcome.done, outcome.total, outcome.failed) == (2, 2, [])
 
@@ -73,12 +88,17 @@ def test_campaign_on_twins_completes_with_the_budgets_rest(tmp_path: Path) -> No
         assert record["result"]["regime"]  # classified (a label or "unclassified")
         assert record["supply"]["reported_v"] == volts
 
-    # The supply twin set the plant: the solenoid's current peaks higher at 18 V than at 14 V.
+    # The supply twin set the plant: the solenoid's current peaks higher at 18 V than at 14 V
+    # (the plant's truth, from the campaign's twins: before the second run for the first, at
+    # their close for the second).
     peaks = []
-    for record in saved["runs"]:
-        truth = read_session(folder / record["session"]).truth
-        assert truth is not None
-        peaks.append(float(np.max(np.abs(truth["current"]))))
+    for record, truth in zip(saved["runs"], truths, strict=True):
+        data = read_session(folder / record["session"])
+        assert data.metadata["simulated"] == "true"
+        flicked = next(e for e in data.events if e.kind == "flick").detail["plant_time_s"]
+        run = (truth.t >= flicked) & (truth.t <= flicked + 8.0)
+        assert run.sum() > 1000
+        peaks.append(float(np.max(np.abs(truth.states[run, 4]))))
     assert peaks[1] > peaks[0] * 1.1
 
     regimes = read_map_csv(outcome.map_path)
