@@ -52,7 +52,7 @@ EDGE_JITTER_S = 0.02  # [s] an edge's place against the laser before the fine se
 MAX_RATE_PPM = 6000.0  # an Uno's ceramic resonator: up to ±0.5 %
 GIVEN_OFFSET_SPAN_S = 0.05  # [s] searched about an offset the user gives
 BOOTSTRAP = 200
-DECISIVE_Z, DECISIVE_MARGIN = 5.0, 3.0
+DECISIVE_Z = 5.0  # likelihood-ratio z that tells a periodic drive's periods apart
 
 
 @dataclass
